@@ -1,0 +1,104 @@
+"""The ``acld-opt`` command line.
+
+Every command takes ``--json`` for machine-readable output, exits 0 on
+success and 1 with a one-line ``acld-opt: error: ...`` message on bad input
+or a failed computation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .problem import ProblemError, load_problem
+
+DEFAULT_PROBLEM = Path(__file__).resolve().parent.parent / "problems" / "thesis_table1.toml"
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _problem_path(text: str | None) -> Path:
+    if text is None:
+        if not DEFAULT_PROBLEM.is_file():
+            raise ProblemError(f"PROBLEM: no problem given and the default {DEFAULT_PROBLEM} is missing")
+        return DEFAULT_PROBLEM
+    return Path(text)
+
+
+def cmd_modes(args) -> dict:
+    from . import exact
+    from .modal import modal_analysis
+    from .model import build_model
+
+    problem = load_problem(_problem_path(args.problem))
+    model = build_model(problem, args.n_modes)
+    count = min(args.count, model.n_modes)
+    modes = modal_analysis(model, count)
+    ref = exact.natural_frequencies(problem, count)
+    result = {
+        "problem": problem.name,
+        "frequencies_hz": modes.frequencies_hz.tolist(),
+        "loss_factors": modes.loss_factors.tolist(),
+        "n_modes": model.n_modes,
+        "reference": {"frequencies_hz": list(map(float, ref.frequencies_hz)),
+                      "loss_factors": list(map(float, ref.loss_factors))},
+    }  # fmt: skip
+    if not args.json:
+        print(f"{problem.name}: {problem.description}")
+        print(f"Ritz-Galerkin model, n_modes = {model.n_modes} per field; exact = transfer-matrix solution")
+        print(f"{'mode':>4} {'f Galerkin [Hz]':>16} {'f exact [Hz]':>14} {'rel.diff':>9}"
+              f" {'eta Galerkin':>13} {'eta exact':>10}")  # fmt: skip
+        for i in range(count):
+            f, fr = result["frequencies_hz"][i], result["reference"]["frequencies_hz"][i]
+            e, er = result["loss_factors"][i], result["reference"]["loss_factors"][i]
+            print(f"{i + 1:>4} {f:>16.6f} {fr:>14.6f} {abs(f - fr) / fr:>9.1e} {e:>13.6f} {er:>10.6f}")
+    return result
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="acld-opt",
+        description="Feedback design for beams with active constrained layer damping (ACLD).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    modes = sub.add_parser(
+        "modes",
+        help="natural frequencies and modal loss factors, Galerkin beside the exact solution",
+        description="Natural frequencies [Hz] and modal loss factors (complex core modulus) of the "
+        "Ritz-Galerkin model beside the exact transfer-matrix solution.",
+    )
+    modes.add_argument("problem", nargs="?", metavar="PROBLEM",
+                       help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")  # fmt: skip
+    modes.add_argument("--n-modes", type=_positive_int, default=None, metavar="N",
+                       help="Ritz functions per field (default: the problem's, else converged to 1e-4)")  # fmt: skip
+    modes.add_argument("--count", type=_positive_int, default=5, metavar="K", help="modes to list (default 5)")
+    modes.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    modes.set_defaults(run=cmd_modes)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        result = args.run(args)
+    except (ProblemError, ValueError, ArithmeticError, OSError) as exc:
+        print(f"acld-opt: error: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

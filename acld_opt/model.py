@@ -1,0 +1,374 @@
+"""Symbolic Ritz-Galerkin model of the ACLD beam, built in CasADi.
+
+The energies of the Baz model (physics notes, section 1) are written once as
+CasADi expressions in the generalised coordinates q, their rates, the inputs
+and the physical parameters. Mass, stiffness, damping and input matrices are
+their Hessians and Jacobians, so the derivative of any matrix with respect to
+any parameter is available by automatic differentiation.
+
+Fields and coordinates. The transverse displacement w, the base-layer axial
+displacement u3 and the core slip s = u1 - u3 + h w_x = h2 gamma are each
+expanded in ``n_modes`` nested Ritz functions (:mod:`acld_opt.basis`); u1 is
+then s + u3 - h w_x. Using the slip rather than u1 makes every end condition
+of the problem file a zero value or slope of one field at one end, whatever
+the layer thicknesses: s(0) = 0 for a clamped layer root, s(L) = 0 for a layer
+tied to the tip body or wall.
+
+Inputs (columns of B, generalised forces per unit input): ``strain`` (piezo
+induced strain eps [-]), ``tip_force`` [N], ``line_load`` (uniform, [N/m]),
+``tip_moment`` [N m], and ``voltage`` [V] where the problem gives d31 (eps =
+d31 V / h1) or a bonded-film moment constant (M = alpha V).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .basis import RitzBasis, gauss_points, ritz_basis
+from .problem import Problem, ProblemError, moment_constant
+
+PARAMETERS = (
+    "E1", "h1", "rho1", "G2", "eta", "h2", "rho2", "E3", "h3", "rho3",
+    "L", "b", "Mt", "Jt", "omega_ref",
+)  # fmt: skip
+INPUTS = ("strain", "tip_force", "line_load", "tip_moment")
+ENERGIES = ("T", "U1", "U2", "U3", "W1", "W2", "W_moment", "R")
+
+
+def parameter_values(problem: Problem) -> dict[str, float]:
+    """The model's physical parameters [SI] read from a problem."""
+    p, beam = problem, problem.beam
+    values = {
+        "E3": p.base.youngs_modulus, "h3": p.base.thickness, "rho3": p.base.density,
+        "L": beam.length, "b": beam.width, "Mt": beam.tip_mass, "Jt": beam.tip_rotary_inertia,
+        "E1": 0.0, "h1": 0.0, "rho1": 0.0, "G2": 0.0, "eta": 0.0, "h2": 0.0, "rho2": 0.0,
+        "omega_ref": math.inf,
+    }  # fmt: skip
+    if p.has_treatment:
+        cl, core = p.constraining_layer, p.core
+        values.update(
+            E1=cl.youngs_modulus, h1=cl.thickness, rho1=cl.density,
+            G2=core.shear_modulus, eta=core.loss_factor, h2=core.thickness, rho2=core.density,
+            # Infinite (C = 0) until given: only time-domain models need it, and state_space refuses without.
+            omega_ref=core.reference_frequency if core.reference_frequency is not None else math.inf,
+        )  # fmt: skip
+    return values
+
+
+def field_constraints(problem: Problem) -> dict[str, tuple[str, ...]]:
+    """Essential end conditions of each field (see :mod:`acld_opt.basis`)."""
+    supports = problem.beam.supports
+    w = {"clamped-free": ("v0", "d0"), "pinned-pinned": ("v0", "v1"),
+         "clamped-clamped": ("v0", "d0", "v1", "d1")}[supports]  # fmt: skip
+    if not problem.has_treatment:
+        return {"w": w}
+    u3 = ("v0", "v1") if supports == "clamped-clamped" else ("v0",)
+    cl = problem.constraining_layer
+    s = (("v0",) if cl.root == "clamped" else ()) + (("v1",) if cl.tip == "tied" else ())
+    return {"w": w, "u3": u3, "s": s}
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Which fields the model has, their end conditions and basis size."""
+
+    constraints: tuple[tuple[str, tuple[str, ...]], ...]
+    n: int
+    axial_inertia: bool
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.constraints)
+
+    def slices(self, n: int | None = None) -> dict[str, slice]:
+        """Coordinate ranges of each field in q when only ``n`` functions are kept."""
+        n = self.n if n is None else n
+        return {f: slice(i * self.n, i * self.n + n) for i, f in enumerate(self.fields)}
+
+
+class _Symbolic:
+    """The CasADi graph for one layout: energies and their derivatives."""
+
+    def __init__(self, layout: Layout):
+        self.layout = layout
+        n = layout.n
+        self.bases: dict[str, RitzBasis] = {f: ritz_basis(n, c) for f, c in layout.constraints}
+        nq = n * len(layout.fields)
+        self.q = ca.MX.sym("q", nq)
+        self.qd = ca.MX.sym("qd", nq)
+        self.u = ca.MX.sym("u", len(INPUTS))
+        self.p = ca.MX.sym("p", len(PARAMETERS))
+        P = dict(zip(PARAMETERS, ca.vertsplit(self.p)))
+        xg, wg = gauss_points(max(b.degree for b in self.bases.values()) + 2)
+        energies = self._energies(P, xg, wg)
+        self.energy_function = ca.Function(
+            "energies", [self.q, self.qd, self.u, self.p], [energies[k] for k in ENERGIES],
+            ["q", "qd", "u", "p"], list(ENERGIES),
+        )  # fmt: skip
+        W = energies["W1"] + energies["W2"] + energies["W_moment"]
+        mats = {
+            "M": ca.hessian(energies["T"], self.qd)[0],
+            "K_ext": ca.hessian(energies["U1"], self.q)[0],
+            "K_bend": ca.hessian(energies["U2"], self.q)[0],
+            "K_shear": ca.hessian(energies["U3"], self.q)[0],
+            "C": ca.hessian(energies["R"], self.qd)[0],
+            "B": ca.jacobian(ca.gradient(W, self.q), self.u),
+        }
+        self.matrix_names = tuple(mats)
+        self.matrix_function = ca.Function("matrices", [self.p], list(mats.values()), ["p"], list(mats))
+        self._mats = mats
+
+    @functools.cached_property
+    def matrix_jacobian(self) -> ca.Function:
+        """d vec(matrix) / dp for every matrix, by AD of the same graph (built on first use)."""
+        return ca.Function("matrix_jacobians", [self.p], [ca.jacobian(ca.vec(m), self.p) for m in self._mats.values()])
+
+    @staticmethod
+    def pvec(params: dict[str, float]) -> list[float]:
+        return [params[k] for k in PARAMETERS]
+
+    # -- fields at the quadrature points -----------------------------------------
+    def _field(self, name: str, xi, L, derivative: int = 0, rate: bool = False):
+        """d^k(field)/dx^k at ``xi`` as CasADi expressions (of q, or of qd if rate)."""
+        sl = self.layout.slices()[name]
+        coords = (self.qd if rate else self.q)[sl]
+        phi = ca.DM(self.bases[name].evaluate(xi, derivative))
+        return ca.mtimes(phi, coords) / L**derivative
+
+    def _energies(self, P, xg, wg):
+        L, b = P["L"], P["b"]
+        wq = ca.DM(wg) * L  # quadrature weights in x
+        integral = lambda f: ca.dot(wq, f)  # noqa: E731
+        has_core = "s" in self.layout.fields
+        eps, F, p_line, M_tip = ca.vertsplit(self.u)
+        w, w_t = self._field("w", xg, L), self._field("w", xg, L, rate=True)
+        w_xx = self._field("w", xg, L, 2)
+        w_tip, wt_tip = self._field("w", 1.0, L), self._field("w", 1.0, L, rate=True)
+        slope_tip, slope_rate_tip = self._field("w", 1.0, L, 1), self._field("w", 1.0, L, 1, rate=True)
+
+        m = P["rho3"] * P["h3"] + (P["rho2"] * P["h2"] + P["rho1"] * P["h1"] if has_core else 0)
+        D = (P["E3"] * P["h3"] ** 3 + (P["E1"] * P["h1"] ** 3 if has_core else 0)) / 12
+        E = {
+            "T": 0.5 * b * m * integral(w_t**2) + 0.5 * P["Mt"] * wt_tip**2 + 0.5 * P["Jt"] * slope_rate_tip**2,
+            "U2": 0.5 * b * D * integral(w_xx**2),
+            "W1": p_line * integral(w) + F * w_tip,
+            "W_moment": M_tip * slope_tip,
+            "U1": ca.MX(0), "U3": ca.MX(0), "W2": ca.MX(0), "R": ca.MX(0),
+        }  # fmt: skip
+        if not has_core:
+            return E
+        K1, K3 = P["E1"] * P["h1"], P["E3"] * P["h3"]
+        h = P["h2"] + P["h1"] / 2 + P["h3"] / 2
+        w_x, w_xt = self._field("w", xg, L, 1), self._field("w", xg, L, 1, rate=True)
+        u3, u3_x = self._field("u3", xg, L), self._field("u3", xg, L, 1)
+        s, s_x = self._field("s", xg, L), self._field("s", xg, L, 1)
+        u1_x = s_x + u3_x - h * w_xx
+        gamma = s / P["h2"]
+        gamma_t = self._field("s", xg, L, rate=True) / P["h2"]
+        E["U1"] = 0.5 * b * (K1 * integral(u1_x**2) + K3 * integral(u3_x**2))
+        E["U3"] = 0.5 * b * P["G2"] * P["h2"] * integral(gamma**2)
+        E["W2"] = b * K1 * eps * integral(u1_x)
+        # Kelvin-Voigt equivalent of the core at omega_ref: tau_visc = G2 eta/omega_ref gamma_t.
+        E["R"] = 0.5 * b * P["G2"] * P["eta"] / P["omega_ref"] * P["h2"] * integral(gamma_t**2)
+        if self.layout.axial_inertia:
+            u1_t = self._field("s", xg, L, rate=True) + self._field("u3", xg, L, rate=True) - h * w_xt
+            u3_t = self._field("u3", xg, L, rate=True)
+            E["T"] += 0.5 * b * (P["rho1"] * P["h1"] * integral(u1_t**2) + P["rho3"] * P["h3"] * integral(u3_t**2))
+        return E
+
+
+@functools.lru_cache(maxsize=16)
+def _symbolic(layout: Layout) -> _Symbolic:
+    # The graph depends only on the layout; every problem with it shares one build.
+    return _Symbolic(layout)
+
+
+@dataclass
+class BeamModel:
+    """A Ritz-Galerkin model of one problem.
+
+    Attributes
+    ----------
+    problem : Problem
+    n_modes : int
+        Ritz functions per field.
+    params : dict
+        Physical parameter values [SI] (names in :data:`PARAMETERS`).
+    matrices : dict of ndarray
+        ``M`` (mass), ``K_ext``, ``K_bend``, ``K_shear`` (stiffness parts from
+        U1, U2, U3), ``C`` (Kelvin-Voigt core damping), ``B`` (generalised
+        forces per input, columns :data:`INPUTS`).
+    """
+
+    problem: Problem
+    n_modes: int
+    layout: Layout
+    params: dict[str, float]
+    matrices: dict[str, np.ndarray] = field(repr=False)
+    coordinate_indices: np.ndarray = field(repr=False, default=None)  # positions in the build's q
+
+    def __post_init__(self):
+        if self.coordinate_indices is None:
+            self.coordinate_indices = np.concatenate(
+                [np.arange(sl.start, sl.stop) for sl in self.layout.slices(self.n_modes).values()]
+            )
+
+    # -- construction -----------------------------------------------------------
+    @classmethod
+    def build(cls, problem: Problem, n_modes: int | None = None, *, n_build: int | None = None) -> "BeamModel":
+        """Evaluate the symbolic matrices for ``problem``; ``n_build`` > ``n_modes``
+        builds a larger basis and keeps its first ``n_modes`` functions."""
+        n = n_modes or problem.discretisation.n_modes
+        if n is None:
+            from .modal import converged_n_modes
+
+            n = converged_n_modes(problem)
+        if n < 1:
+            raise ProblemError(f"n_modes: must be a whole number >= 1, got {n}")
+        layout = Layout(tuple(field_constraints(problem).items()), max(n_build or n, n),
+                        problem.discretisation.axial_inertia)  # fmt: skip
+        params = parameter_values(problem)
+        sym = _symbolic(layout)
+        mats = {k: np.array(v) for k, v in zip(sym.matrix_names, sym.matrix_function(sym.pvec(params)))}
+        return cls(problem, layout.n, layout, params, mats).truncated(n)
+
+    def with_parameters(self, **values: float) -> "BeamModel":
+        """The same discretisation re-evaluated at other parameter values
+        (names in :data:`PARAMETERS`, SI), e.g. ``model.with_parameters(G2=1e6)``."""
+        unknown = set(values) - set(PARAMETERS)
+        if unknown:
+            raise ValueError(f"parameters: unknown {sorted(unknown)} (choose from {PARAMETERS})")
+        params = {**self.params, **{k: float(v) for k, v in values.items()}}
+        sym = self.symbolic
+        full = {k: np.array(v) for k, v in zip(sym.matrix_names, sym.matrix_function(sym.pvec(params)))}
+        idx = self.coordinate_indices
+        mats = {k: (v[np.ix_(idx, idx)] if k != "B" else v[idx, :]) for k, v in full.items()}
+        return BeamModel(self.problem, self.n_modes, self.layout, params, mats, idx)
+
+    def truncated(self, n: int) -> "BeamModel":
+        """The same model with the first ``n`` Ritz functions per field (nested basis)."""
+        if n > self.layout.n:
+            raise ValueError(f"n_modes: {n} exceeds the {self.layout.n} functions this model was built with")
+        full = self.layout.slices()
+        local = _compact_slices(self.fields, self.n_modes)
+        keep = np.concatenate([np.arange(local[f].start, local[f].start + n) for f in self.fields])
+        mats = {k: (v[np.ix_(keep, keep)] if k != "B" else v[keep, :]) for k, v in self.matrices.items()}
+        idx = np.concatenate([np.arange(full[f].start, full[f].start + n) for f in self.fields])
+        return BeamModel(self.problem, n, self.layout, self.params, mats, idx)
+
+    @property
+    def symbolic(self) -> _Symbolic:
+        return _symbolic(self.layout)
+
+    @property
+    def fields(self) -> tuple[str, ...]:
+        return self.layout.fields
+
+    @property
+    def n_coordinates(self) -> int:
+        return self.n_modes * len(self.fields)
+
+    def field_slice(self, name: str) -> slice:
+        """Coordinates of one field in q."""
+        return _compact_slices(self.fields, self.n_modes)[name]
+
+    # -- physics helpers ---------------------------------------------------------
+    @property
+    def stiffness(self) -> np.ndarray:
+        """Real (storage) stiffness K = K_ext + K_bend + K_shear."""
+        m = self.matrices
+        return m["K_ext"] + m["K_bend"] + m["K_shear"]
+
+    def complex_stiffness(self, loss_factor: float | None = None) -> np.ndarray:
+        """K* with the core's complex modulus G2 (1 + i eta)."""
+        eta = self.params["eta"] if loss_factor is None else loss_factor
+        return self.stiffness + 1j * eta * self.matrices["K_shear"]
+
+    @property
+    def h(self) -> float:
+        p = self.params
+        return p["h2"] + p["h1"] / 2 + p["h3"] / 2
+
+    def input_matrix(self, inputs=("strain", "tip_force", "line_load")) -> np.ndarray:
+        """Generalised forces per unit input, columns in the order of ``inputs``."""
+        cols = []
+        for name in inputs:
+            if name == "voltage":
+                strain_per_volt, moment_per_volt = self.voltage_gains()
+                cols.append(self.matrices["B"][:, 0] * strain_per_volt + self.matrices["B"][:, 3] * moment_per_volt)
+            elif name in INPUTS:
+                cols.append(self.matrices["B"][:, INPUTS.index(name)])
+            else:
+                raise ValueError(f"inputs: unknown input {name!r} (choose from {INPUTS + ('voltage',)})")
+        return np.column_stack(cols) if cols else np.zeros((self.n_coordinates, 0))
+
+    def voltage_gains(self) -> tuple[float, float]:
+        """(strain per volt, tip moment per volt) of the problem's actuator."""
+        p = self.problem
+        if p.has_treatment and p.constraining_layer.d31 is not None:
+            return p.constraining_layer.d31 / p.constraining_layer.thickness, 0.0
+        if p.actuator is not None:
+            return 0.0, moment_constant(p)
+        raise ProblemError("voltage: the problem gives neither [constraining_layer] d31 nor an [actuator]")
+
+    # -- outputs -----------------------------------------------------------------
+    def field_rows(self, name: str, x, derivative: int = 0) -> np.ndarray:
+        """Rows r with field^(derivative)(x) = r @ q (x in m; name w, u3, s or u1)."""
+        L = self.params["L"]
+        x = np.atleast_1d(np.asarray(x, dtype=float))
+        if np.any(x < -1e-12 * L) or np.any(x > L * (1 + 1e-12)):
+            raise ValueError(f"x: positions must lie in [0, L] = [0, {L:g}] m")
+        rows = np.zeros((x.size, self.n_coordinates))
+        if name == "u1":
+            return (self.field_rows("s", x, derivative) + self.field_rows("u3", x, derivative)
+                    - self.h * self.field_rows("w", x, derivative + 1))  # fmt: skip
+        if name not in self.fields:
+            raise ValueError(f"field: {name!r} is not a field of this model ({', '.join(self.fields)})")
+        basis = self.symbolic.bases[name]
+        rows[:, self.field_slice(name)] = basis.evaluate(x / L, derivative)[:, : self.n_modes] / L**derivative
+        return rows
+
+    def energies(self, q, qd, u=None) -> dict[str, float]:
+        """Thesis eqs 4-10 at one instant: T, U1 (extension), U2 (bending),
+        U3 (core shear), W1 (load work), W2 (piezo work), W_moment and the
+        Rayleigh function R of the Kelvin-Voigt core (dissipation = 2 R) [J, W]."""
+        full_q = np.zeros(self.symbolic.q.shape[0])
+        full_qd = np.zeros_like(full_q)
+        full_q[self.coordinate_indices] = q
+        full_qd[self.coordinate_indices] = qd
+        uu = np.zeros(len(INPUTS)) if u is None else np.asarray(u, dtype=float)
+        out = self.symbolic.energy_function(full_q, full_qd, uu, self.symbolic.pvec(self.params))
+        return {k: float(v) for k, v in zip(ENERGIES, out)}
+
+    def matrix_sensitivities(self, parameter: str) -> dict[str, np.ndarray]:
+        """d(matrix)/d(parameter) by automatic differentiation, for each matrix."""
+        if parameter not in PARAMETERS:
+            raise ValueError(f"parameter: {parameter!r} is not one of {PARAMETERS}")
+        sym = self.symbolic
+        jacs = sym.matrix_jacobian(sym.pvec(self.params))
+        j = PARAMETERS.index(parameter)
+        nfull = sym.q.shape[0]
+        idx = self.coordinate_indices
+        out = {}
+        for name, jac in zip(sym.matrix_names, jacs):
+            col = np.array(jac[:, j]).ravel()
+            if name == "B":
+                out[name] = col.reshape(len(INPUTS), nfull).T[idx, :]
+            else:
+                out[name] = col.reshape(nfull, nfull).T[np.ix_(idx, idx)]
+        return out
+
+
+def _compact_slices(fields: tuple[str, ...], n: int) -> dict[str, slice]:
+    return {f: slice(i * n, (i + 1) * n) for i, f in enumerate(fields)}
+
+
+def build_model(problem: Problem, n_modes: int | None = None) -> BeamModel:
+    """Build the Ritz-Galerkin model of ``problem`` (``n_modes`` functions per field;
+    None: the problem's value or the converged default)."""
+    return BeamModel.build(problem, n_modes)

@@ -1,0 +1,238 @@
+"""First-order time-domain form of the Ritz model (Kelvin-Voigt core).
+
+Second-order equations M q'' + C q' + K q = B u with massless axial
+coordinates are a descriptor system. It is reduced exactly, with no fudge:
+
+* coordinates with inertia (a) stay second order;
+* massless coordinates touched by the core damping (c: the slip) become
+  first-order states, since C is positive semidefinite and c is where it acts;
+* the remaining massless coordinates (d: the axial field of the layers,
+  untouched by damping) obey statics and are condensed out.
+
+State x = [a, a', c]. The maps q = Px x + Pu u and q' = Vx x + Vu u + Vdu u'
+recover every coordinate, so any output linear in q, q' has C, D and, where a
+condensed coordinate responds to the input at once, a term E u' (e.g. the
+constraining layer's tip velocity u1_t(L) under a strain rate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .model import BeamModel
+from .problem import ProblemError
+
+OUTPUTS = (
+    "tip_displacement", "tip_velocity", "tip_slope", "tip_slope_rate",
+    "u1_tip", "u1_tip_rate",
+)  # fmt: skip
+
+
+@dataclass
+class StateSpaceModel:
+    """x' = A x + B u, y = C x + D u + E u'.
+
+    Attributes
+    ----------
+    A, B : ndarray
+        State matrix [1/s] and input matrix, inputs named by ``inputs``.
+    Px, Pu, Vx, Vu, Vdu : ndarray
+        Recovery of the coordinates q and rates q' of the Ritz model.
+    model : BeamModel
+    inputs : tuple of str
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    Px: np.ndarray
+    Pu: np.ndarray
+    Vx: np.ndarray
+    Vu: np.ndarray
+    Vdu: np.ndarray
+    model: BeamModel = field(repr=False)
+    inputs: tuple[str, ...]
+    n_second_order: int
+
+    @property
+    def n_states(self) -> int:
+        return self.A.shape[0]
+
+    # -- outputs -----------------------------------------------------------------
+    def output_rows(self, name: str, x_position: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(row of q, row of q') giving a named output, or w / w_t at ``x_position`` [m]."""
+        m = self.model
+        L = m.params["L"]
+        zero = np.zeros(m.n_coordinates)
+        if name in ("w", "w_t"):
+            if x_position is None:
+                raise ValueError(f"output {name!r}: needs x_position (m)")
+            r = m.field_rows("w", x_position)[0]
+            return (r, zero) if name == "w" else (zero, r)
+        spec = {
+            "tip_displacement": ("w", 0, False), "tip_velocity": ("w", 0, True),
+            "tip_slope": ("w", 1, False), "tip_slope_rate": ("w", 1, True),
+            "u1_tip": ("u1", 0, False), "u1_tip_rate": ("u1", 0, True),
+        }  # fmt: skip
+        if name not in spec:
+            raise ValueError(f"output: unknown {name!r} (choose from {OUTPUTS + ('w', 'w_t')})")
+        fieldname, der, rate = spec[name]
+        if fieldname == "u1" and "s" not in m.fields:
+            raise ValueError(f"output {name!r}: this beam has no constraining layer")
+        r = m.field_rows(fieldname, L, der)[0]
+        return (zero, r) if rate else (r, zero)
+
+    def output(self, name: str, x_position: float | None = None):
+        """(C, D, E) of one output: y = C x + D u + E u'."""
+        rq, rv = self.output_rows(name, x_position)
+        return rq @ self.Px + rv @ self.Vx, rq @ self.Pu + rv @ self.Vu, rv @ self.Vdu
+
+    def outputs(self, names=("tip_displacement", "tip_velocity", "tip_slope", "tip_slope_rate")):
+        """Stacked (C, D, E) of several outputs."""
+        parts = [self.output(n) for n in names]
+        return tuple(np.vstack([p[i] for p in parts]) for i in range(3))
+
+    def to_control(self, outputs=("tip_displacement", "tip_velocity", "tip_slope", "tip_slope_rate")):
+        """python-control ``StateSpace`` with named signals. Outputs that would
+        need the input's derivative (E != 0) are refused rather than dropped."""
+        import control
+
+        C, D, E = self.outputs(outputs)
+        bad = [n for n, row in zip(outputs, E) if np.any(np.abs(row) > 1e-12 * max(1.0, np.abs(C).max()))]
+        if bad:
+            raise ValueError(
+                f"outputs: {bad} respond to the input's rate through the massless axial coordinates;"
+                " use StateSpaceModel.output() (C, D, E) or set [discretisation] axial_inertia = true"
+            )
+        return control.ss(self.A, self.B, C, D, inputs=list(self.inputs), outputs=list(outputs),
+                          states=self.n_states, name=self.model.problem.name)  # fmt: skip
+
+    def dynamics_function(self) -> ca.Function:
+        """CasADi ``Function('f', [x, u], [x'])`` for optimal control."""
+        x = ca.SX.sym("x", self.n_states)
+        u = ca.SX.sym("u", len(self.inputs))
+        return ca.Function("f", [x, u], [ca.mtimes(ca.DM(self.A), x) + ca.mtimes(ca.DM(self.B), u)], ["x", "u"], ["xdot"])
+
+    # -- energies along a trajectory ----------------------------------------------
+    def energies(self, x, u=None, du=None) -> dict[str, np.ndarray]:
+        """T, U1, U2, U3, W1, W2, W_moment, R (thesis eqs 4-10) at states ``x``
+        (shape (n_states,) or (n_times, n_states)) with inputs ``u``."""
+        x = np.atleast_2d(x)
+        nt = x.shape[0]
+        u = np.zeros((nt, len(self.inputs))) if u is None else np.atleast_2d(u) * np.ones((nt, 1))
+        du = np.zeros_like(u) if du is None else np.atleast_2d(du) * np.ones((nt, 1))
+        q = x @ self.Px.T + u @ self.Pu.T
+        qd = x @ self.Vx.T + u @ self.Vu.T + du @ self.Vdu.T
+        full_u = u @ self._input_to_model().T
+        rows = [self.model.energies(q[i], qd[i], full_u[i]) for i in range(nt)]
+        return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+
+    def _input_to_model(self) -> np.ndarray:
+        """Map from this model's inputs to the model's raw inputs (strain, tip_force, line_load, tip_moment)."""
+        from .model import INPUTS
+
+        T = np.zeros((len(INPUTS), len(self.inputs)))
+        for j, name in enumerate(self.inputs):
+            if name == "voltage":
+                s, mo = self.model.voltage_gains()
+                T[0, j], T[3, j] = s, mo
+            else:
+                T[INPUTS.index(name), j] = 1.0
+        return T
+
+
+def _split(mask_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    zero = ~np.any(mask_rows != 0.0, axis=1)
+    return np.flatnonzero(~zero), np.flatnonzero(zero)
+
+
+def state_space(
+    model: BeamModel, inputs=("strain", "tip_force", "line_load"), *, reference_frequency: float | None = None
+) -> StateSpaceModel:
+    """Reduce the Ritz model with a Kelvin-Voigt core to first-order form.
+
+    Parameters
+    ----------
+    model : BeamModel
+    inputs : sequence of str
+        Columns of B: any of ``strain``, ``tip_force``, ``line_load``, ``tip_moment``, ``voltage``.
+    reference_frequency : float, optional
+        omega_ref [rad/s] of the Kelvin-Voigt equivalent (default: the problem's
+        ``[core] reference_frequency``). The core's damping
+        C = G2 eta / omega_ref (...) equals the complex modulus at omega_ref only.
+    """
+    if reference_frequency is not None:
+        if not reference_frequency > 0:
+            raise ValueError(f"reference_frequency: must be > 0 rad/s, got {reference_frequency!r}")
+        model = model.with_parameters(omega_ref=reference_frequency)
+    if model.problem.has_treatment and model.params["eta"] > 0 and not np.isfinite(model.params["omega_ref"]):
+        raise ProblemError(
+            "[core] reference_frequency: required for a time-domain (Kelvin-Voigt) model;"
+            " set it in the problem or pass reference_frequency="
+        )
+    M, C, K = model.matrices["M"], model.matrices["C"], model.stiffness
+    Bq = model.input_matrix(inputs)
+    n, nu = M.shape[0], Bq.shape[1]
+    im, iz = _split(M)
+    # Among the massless coordinates, those with damping (rows of C) are the slip.
+    Czz = C[np.ix_(iz, iz)]
+    loc_c, loc_d = _split(Czz)
+    ic, id_ = iz[loc_c], iz[loc_d]
+    if np.any(C[np.ix_(id_, np.r_[im, ic])] != 0.0):
+        raise ArithmeticError("state_space: damping couples to condensed coordinates (C not structured as expected)")
+    blk = lambda X, r, c: X[np.ix_(r, c)]  # noqa: E731
+    na, nc = im.size, ic.size
+    # Statics of d:  d = Dm a + Dc c + Du u.
+    Kdd = blk(K, id_, id_)
+    if id_.size:
+        Dm = -np.linalg.solve(Kdd, blk(K, id_, im))
+        Dc = -np.linalg.solve(Kdd, blk(K, id_, ic))
+        Du = np.linalg.solve(Kdd, Bq[id_])
+    else:
+        Dm, Dc, Du = np.zeros((0, na)), np.zeros((0, nc)), np.zeros((0, nu))
+
+    def condensed(rows):
+        """K and B of ``rows`` after substituting d."""
+        Kd = blk(K, rows, id_)
+        return blk(K, rows, im) + Kd @ Dm, blk(K, rows, ic) + Kd @ Dc, Bq[rows] - Kd @ Du
+
+    Kma, Kmc, Bm = condensed(im)
+    Kca, Kcc, Bc = condensed(ic)
+    # Slip:  c' = Ga a + Gv a' + Gc c + Gu u.
+    if nc:
+        Ccc = blk(C, ic, ic)
+        Ga, Gv = -np.linalg.solve(Ccc, Kca), -np.linalg.solve(Ccc, blk(C, ic, im))
+        Gc, Gu = -np.linalg.solve(Ccc, Kcc), np.linalg.solve(Ccc, Bc)
+    else:
+        Ga, Gv, Gc, Gu = (np.zeros((0, k)) for k in (na, na, 0, nu))
+    Mmm, Cmm, Cmc = blk(M, im, im), blk(C, im, im), blk(C, im, ic)
+    Minv = np.linalg.inv(Mmm)
+    # a'' = -Minv [Kma a + Cmm a' + Kmc c + Cmc c'] + Minv Bm u
+    Aa = -Minv @ (Kma + Cmc @ Ga)
+    Av = -Minv @ (Cmm + Cmc @ Gv)
+    Ac = -Minv @ (Kmc + Cmc @ Gc)
+    Au = Minv @ (Bm - Cmc @ Gu)
+    nx = 2 * na + nc
+    A = np.zeros((nx, nx))
+    B = np.zeros((nx, nu))
+    A[:na, na : 2 * na] = np.eye(na)
+    A[na : 2 * na] = np.hstack([Aa, Av, Ac])
+    B[na : 2 * na] = Au
+    A[2 * na :] = np.hstack([Ga, Gv, Gc])
+    B[2 * na :] = Gu
+    # Recovery of q and q'.
+    Px, Pu = np.zeros((n, nx)), np.zeros((n, nu))
+    Px[im, :na] = np.eye(na)
+    Px[ic, 2 * na :] = np.eye(nc)
+    Px[id_] = np.hstack([Dm, np.zeros((id_.size, na)), Dc])
+    Pu[id_] = Du
+    Vx, Vu, Vdu = np.zeros((n, nx)), np.zeros((n, nu)), np.zeros((n, nu))
+    Vx[im, na : 2 * na] = np.eye(na)
+    Vx[ic], Vu[ic] = A[2 * na :], B[2 * na :]
+    # d' = Dm a' + Dc c' + Du u'
+    Vx[id_] = Dm @ np.hstack([np.zeros((na, na)), np.eye(na), np.zeros((na, nc))]) + Dc @ A[2 * na :]
+    Vu[id_] = Dc @ B[2 * na :]
+    Vdu[id_] = Du
+    return StateSpaceModel(A, B, Px, Pu, Vx, Vu, Vdu, model, tuple(inputs), na)

@@ -1,0 +1,209 @@
+"""The CasADi Ritz-Galerkin model against closed forms, and its structure."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+from scipy.integrate import simpson
+from scipy.optimize import brentq
+
+from acld_opt import load_problem
+from acld_opt.modal import eigenvalue_sensitivity, frequency_sensitivity, modal_analysis
+from acld_opt.model import build_model
+from acld_opt.problem import Beam, Core, ConstrainingLayer, Layer, Problem
+from acld_opt.statespace import state_space
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+THESIS = load_problem(PROBLEMS / "thesis_table1.toml")
+
+
+def bare(supports="clamped-free", **beam):
+    return Problem(name="bare", beam=Beam(length=0.5, width=0.02, supports=supports, **beam),
+                   base=Layer(thickness=2e-3, youngs_modulus=70e9, density=2700.0))  # fmt: skip
+
+
+def beta_l(problem, n_modes=14, count=3):
+    """lambda_n L = L (omega_n^2 rho A / EI)^(1/4) of the Galerkin model."""
+    r = modal_analysis(build_model(problem, n_modes), count)
+    b, L = problem.beam.width, problem.beam.length
+    EI = problem.base.youngs_modulus * b * problem.base.thickness**3 / 12
+    rhoA = problem.base.density * b * problem.base.thickness
+    return L * (r.angular_frequencies**2 * rhoA / EI) ** 0.25
+
+
+@pytest.mark.parametrize(
+    "supports,expected",
+    [
+        ("clamped-free", [1.875104069, 4.694091133, 7.854757438]),
+        ("pinned-pinned", [np.pi, 2 * np.pi, 3 * np.pi]),
+        ("clamped-clamped", [4.730040745, 7.853204624, 10.995607838]),
+    ],
+)
+def test_euler_bernoulli_limits(supports, expected):
+    assert beta_l(bare(supports)) == pytest.approx(expected, rel=1e-8)
+
+
+def tip_mass_frequencies(EI, rhoA, L, Mt, Jt, count):
+    """Roots of the classical frequency equation of a clamped beam with a tip body,
+    w = A (cosh - cos) + B (sinh - sin) with EI w'' = Jt w^2 w', EI w''' = -Mt w^2 w at x = L."""
+
+    def det(beta):
+        om2 = beta**4 * EI / rhoA
+        ch, sh, c, s = np.cosh(beta * L), np.sinh(beta * L), np.cos(beta * L), np.sin(beta * L)
+        # columns: coefficients of A and B in the two tip conditions, divided by cosh for scaling
+        m11 = EI * beta**2 * (ch + c) - Jt * om2 * beta * (sh + s)
+        m12 = EI * beta**2 * (sh + s) - Jt * om2 * beta * (ch - c)
+        m21 = EI * beta**3 * (sh - s) + Mt * om2 * (ch - c)
+        m22 = EI * beta**3 * (ch + c) + Mt * om2 * (sh - s)
+        return (m11 * m22 - m12 * m21) / ch**2
+
+    grid = np.linspace(0.05, 12.0, 4000) / L
+    vals = [det(b) for b in grid]
+    roots = [brentq(det, grid[i], grid[i + 1], xtol=1e-14)
+             for i in range(len(grid) - 1) if np.sign(vals[i]) != np.sign(vals[i + 1])]  # fmt: skip
+    return np.array([r**2 * np.sqrt(EI / rhoA) / (2 * np.pi) for r in roots[:count]])
+
+
+def test_plump_steel_tip_mass_against_frequency_equation():
+    p = load_problem(PROBLEMS / "plump_steel.toml")
+    b, h = p.beam.width, p.base.thickness
+    EI, rhoA = p.base.youngs_modulus * b * h**3 / 12, p.base.density * b * h
+    exact = tip_mass_frequencies(EI, rhoA, p.beam.length, p.beam.tip_mass, p.beam.tip_rotary_inertia, 4)
+    galerkin = modal_analysis(build_model(p), 4).frequencies_hz
+    assert galerkin == pytest.approx(exact, rel=1e-8)
+    assert galerkin[0] == pytest.approx(6.09, abs=0.01)  # Plump's steel beam, about 6 Hz
+
+
+def static_c_closed_form(p):
+    """Physics notes, sec. 2: dw(L)/d eps of the static Baz cantilever."""
+    cl, core, base, L = p.constraining_layer, p.core, p.base, p.beam.length
+    K1, K3 = cl.youngs_modulus * cl.thickness, base.youngs_modulus * base.thickness
+    D = (cl.youngs_modulus * cl.thickness**3 + base.youngs_modulus * base.thickness**3) / 12
+    h = core.thickness + cl.thickness / 2 + base.thickness / 2
+    g = core.shear_modulus / core.thickness
+    lam2 = g * (1 / K1 + 1 / K3 + h**2 / D)
+    lam = np.sqrt(lam2)
+    return -(g * h / (D * lam2)) * (L**2 / 2 - (1 - 1 / np.cosh(lam * L)) / lam2)
+
+
+STATIC_CASES = {
+    "table1": {},
+    "stiff_core": {"core.shear_modulus": 35e6},
+    "thick_core_soft_layer": {"core.thickness": 1e-3, "constraining_layer.youngs_modulus": 2e9},
+    "long_thin": {"beam.length": 0.3, "base.thickness": 0.8e-3, "core.shear_modulus": 2e6},
+}
+
+
+@pytest.mark.parametrize("case", STATIC_CASES)
+def test_static_tip_sensitivity_matches_closed_form(case):
+    p = THESIS.replace(**STATIC_CASES[case])
+    m = build_model(p)
+    q = np.linalg.solve(m.stiffness, m.input_matrix(("strain",))[:, 0])
+    c = (m.field_rows("w", p.beam.length) @ q)[0]
+    assert c == pytest.approx(static_c_closed_form(p), rel=1e-6)
+    if case == "table1":
+        assert c == pytest.approx(-0.7095, abs=5e-5)
+
+
+@pytest.mark.parametrize("path", sorted(PROBLEMS.glob("*.toml")), ids=lambda p: p.stem)
+def test_matrices_symmetric_and_semidefinite(path):
+    m = build_model(load_problem(path))
+    for name in ("M", "K_ext", "K_bend", "K_shear", "C"):
+        A = m.matrices[name]
+        assert np.allclose(A, A.T, rtol=0, atol=1e-12 * max(np.abs(A).max(), 1e-300)), name
+        ev = np.linalg.eigvalsh(A)
+        assert ev.min() >= -1e-9 * max(ev.max(), 1e-300), name
+    assert np.linalg.eigvalsh(m.stiffness).min() > 0  # supports remove every rigid motion
+
+
+def test_undamped_free_response_conserves_energy():
+    m = build_model(THESIS.replace(**{"core.loss_factor": 0.0}), 10)
+    ss = state_space(m)
+    # Initial condition: the static deflection under a tip force, released.
+    q0 = np.linalg.solve(m.stiffness, m.input_matrix(("tip_force",))[:, 0])
+    x0 = np.linalg.lstsq(ss.Px, q0, rcond=None)[0]
+    times = np.linspace(0, 0.05, 400)
+    xs = np.array([sla.expm(ss.A * t) @ x0 for t in times])
+    e = ss.energies(xs)
+    total = e["T"] + e["U1"] + e["U2"] + e["U3"]
+    assert np.ptp(total) < 1e-9 * total[0]
+    assert e["T"].max() > 0.4 * total[0]  # it really moved
+
+
+def test_kelvin_voigt_energy_balance():
+    """V(t1) - V(t0) = integral of (input power - dissipation 2R) for forced motion."""
+    m = build_model(THESIS, 10)
+    ss = state_space(m, ("strain", "tip_force"))
+    omega, eps0, f0 = 900.0, 1e-3, 5.0
+    n = ss.n_states
+    # Inputs generated by an oscillator [sin, cos] appended to the state: exact exponentials.
+    G = np.array([[0.0, omega], [-omega, 0.0]])
+    U = np.array([[eps0, 0.0], [0.0, f0]])  # strain = eps0 sin, force = f0 cos
+    Abig = np.block([[ss.A, ss.B @ U], [np.zeros((2, n)), G]])
+    z0 = np.r_[np.zeros(n), 0.0, 1.0]
+    times = np.linspace(0, 0.03, 3001)
+    step = sla.expm(Abig * (times[1] - times[0]))
+    zs = np.empty((times.size, n + 2))
+    zs[0] = z0
+    for i in range(1, times.size):
+        zs[i] = step @ zs[i - 1]
+    x, gen = zs[:, :n], zs[:, n:]
+    u = gen @ U.T
+    du = gen @ (U @ G).T
+    e = ss.energies(x, u, du)
+    V = e["T"] + e["U1"] + e["U2"] + e["U3"]
+    qd = x @ ss.Vx.T + u @ ss.Vu.T + du @ ss.Vdu.T
+    power_in = np.einsum("ti,ij,tj->t", qd, m.input_matrix(("strain", "tip_force")), u)
+    rate = power_in - 2 * e["R"]
+    balance = V - V[0] - np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(times))])
+    assert np.abs(balance).max() < 1e-4 * V.max()
+    assert simpson(2 * e["R"], x=times) > 0.1 * V.max()  # the core really dissipates
+
+
+@pytest.mark.parametrize("parameter", ["G2", "h2", "E1", "eta", "L", "rho3"])
+def test_frequency_sensitivity_matches_finite_differences(parameter):
+    m = build_model(THESIS, 12)
+    ad = frequency_sensitivity(m, parameter, 4)
+    value = m.params[parameter]
+    step = 1e-3 * value  # central differences: truncation ~1e-6, eigen-solver noise ~1e-11 / 1e-3
+    up = modal_analysis(m.with_parameters(**{parameter: value + step}), 4).frequencies_hz
+    down = modal_analysis(m.with_parameters(**{parameter: value - step}), 4).frequencies_hz
+    fd = (up - down) / (2 * step)
+    assert ad == pytest.approx(fd, rel=1e-5, abs=1e-9 * np.abs(fd).max())
+
+
+def test_loss_factor_sensitivity_matches_finite_differences():
+    m = build_model(THESIS, 12)
+    lam = modal_analysis(m, 3).eigenvalues
+    dlam = eigenvalue_sensitivity(m, "G2", 3)
+    d_eta_ad = (dlam.imag * lam.real - lam.imag * dlam.real) / lam.real**2
+    step = 1e-3 * m.params["G2"]
+    up = modal_analysis(m.with_parameters(G2=m.params["G2"] + step), 3).loss_factors
+    down = modal_analysis(m.with_parameters(G2=m.params["G2"] - step), 3).loss_factors
+    assert d_eta_ad == pytest.approx((up - down) / (2 * step), rel=1e-5)
+
+
+def test_state_space_matches_modal_frequencies_without_loss():
+    m = build_model(THESIS.replace(**{"core.loss_factor": 0.0}), 10)
+    poles = np.linalg.eigvals(state_space(m).A)
+    f_ss = np.sort(np.abs(poles.imag[poles.imag > 0])) / (2 * np.pi)
+    assert f_ss[:5] == pytest.approx(modal_analysis(m, 5).frequencies_hz, rel=1e-9)
+
+
+def test_control_export_refuses_outputs_that_need_the_input_rate():
+    ss = state_space(build_model(THESIS, 8))
+    sys = ss.to_control()
+    assert sys.ninputs == 3 and sys.noutputs == 4
+    with pytest.raises(ValueError, match="u1_tip_rate"):
+        ss.to_control(("tip_displacement", "u1_tip_rate"))
+
+
+def test_axial_inertia_adds_only_small_corrections():
+    # With axial inertia the axial fields are second order; the first bending modes barely move,
+    # and (Rayleigh: more kinetic energy, same strain energy) undamped frequencies can only fall.
+    plain, inert = build_model(THESIS, 12), build_model(THESIS.replace(**{"discretisation.axial_inertia": True}), 12)
+    base = modal_analysis(plain, 3, loss=False).frequencies_hz
+    with_inertia = modal_analysis(inert, 3, loss=False).frequencies_hz
+    assert with_inertia == pytest.approx(base, rel=1e-3)
+    assert np.all(with_inertia < base)
