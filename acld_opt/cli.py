@@ -65,6 +65,39 @@ def cmd_modes(args) -> dict:
     return result
 
 
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
+
+
+def cmd_stability(args) -> dict:
+    from .model import build_model
+    from .stability import FeedbackLaw, critical_gains, feedback_loop
+    from .statespace import state_space
+
+    problem = load_problem(_problem_path(args.problem))
+    ss = state_space(build_model(problem, args.n_modes), ("strain", "tip_force"))
+    loop = feedback_loop(ss, FeedbackLaw(args.law, args.sign, args.tau))
+    res = critical_gains(loop, args.gain_max)
+    result = {"problem": problem.name, "n_modes": ss.model.n_modes, **res.to_dict()}
+    if not args.json:
+        law = f"eps = {'-' if res.sigma > 0 else '+'}K * {'w(L)' if args.law == 'displacement' else 'w_t(L)' if args.law == 'velocity' else '(w(L) + tau w_t(L))'}"
+        print(f"{problem.name}: {args.law} feedback, sign {args.sign} ({law}), Kelvin-Voigt core, n_modes = {ss.model.n_modes}")
+        print(f"open loop {'stable' if res.open_loop_stable else 'UNSTABLE'}")
+        if not res.critical_gains:
+            print(f"no eigenvalue reaches the imaginary axis for 0 < K <= {args.gain_max:g}")
+        for c in res.critical_gains:
+            what = "eigenvalues move into Re > 0" if c.destabilising else "eigenvalues return to Re < 0"
+            print(f"  K = {c.gain:.10g}: {c.type} at {c.frequency_rad_s:.6g} rad/s, {what}")
+        print(f"stable up to K = {res.stable_up_to:.10g}")
+    return result
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acld-opt",
@@ -84,6 +117,25 @@ def build_parser() -> argparse.ArgumentParser:
     modes.add_argument("--count", type=_positive_int, default=5, metavar="K", help="modes to list (default 5)")
     modes.add_argument("--json", action="store_true", help="print JSON instead of a table")
     modes.set_defaults(run=cmd_modes)
+
+    stab = sub.add_parser(
+        "stability",
+        help="critical gains of static feedback on the piezo strain",
+        description="Critical gains (flutter or divergence) of eps = -sigma K y for 0 < K <= GAIN_MAX, "
+        "on the continuous-time model with the Kelvin-Voigt core. --sign printed is the thesis's eq 32 "
+        "as printed (eps = -K w); opposing is the sign that opposes deflection.",
+    )
+    stab.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
+    stab.add_argument("--law", choices=("displacement", "velocity", "pd"), default="displacement",
+                      help="fed-back output: w(L), w_t(L) or w(L) + tau w_t(L)")  # fmt: skip
+    stab.add_argument("--sign", choices=("opposing", "printed"), default="opposing", help="feedback sign")
+    stab.add_argument("--gain-max", type=_positive_float, default=50.0, metavar="G",
+                      help="largest gain searched [strain per unit output] (default 50)")  # fmt: skip
+    stab.add_argument("--tau", type=_positive_float, default=None, metavar="S",
+                      help="PD rate weight [s] (default 1/omega_1)")  # fmt: skip
+    stab.add_argument("--n-modes", type=_positive_int, default=None, metavar="N", help="Ritz functions per field")
+    stab.add_argument("--json", action="store_true", help="print JSON instead of text")
+    stab.set_defaults(run=cmd_stability)
     return parser
 
 

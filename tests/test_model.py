@@ -132,7 +132,11 @@ def test_undamped_free_response_conserves_energy():
 
 
 def test_kelvin_voigt_energy_balance():
-    """V(t1) - V(t0) = integral of (input power - dissipation 2R) for forced motion."""
+    """V(t1) - V(t0) = integral of (piezo power + load power - core dissipation), eq 52,
+    for forced motion; the energies here are the CasADi energy functions, the split uses
+    the matrices (acld_opt.energy)."""
+    from acld_opt.energy import energy_history
+
     m = build_model(THESIS, 10)
     ss = state_space(m, ("strain", "tip_force"))
     omega, eps0, f0 = 900.0, 1e-3, 5.0
@@ -141,24 +145,20 @@ def test_kelvin_voigt_energy_balance():
     G = np.array([[0.0, omega], [-omega, 0.0]])
     U = np.array([[eps0, 0.0], [0.0, f0]])  # strain = eps0 sin, force = f0 cos
     Abig = np.block([[ss.A, ss.B @ U], [np.zeros((2, n)), G]])
-    z0 = np.r_[np.zeros(n), 0.0, 1.0]
     times = np.linspace(0, 0.03, 3001)
     step = sla.expm(Abig * (times[1] - times[0]))
     zs = np.empty((times.size, n + 2))
-    zs[0] = z0
+    zs[0] = np.r_[np.zeros(n), 0.0, 1.0]
     for i in range(1, times.size):
         zs[i] = step @ zs[i - 1]
     x, gen = zs[:, :n], zs[:, n:]
-    u = gen @ U.T
-    du = gen @ (U @ G).T
+    u, du = gen @ U.T, gen @ (U @ G).T
+    hist = energy_history(ss, times, x, u, du)
     e = ss.energies(x, u, du)
-    V = e["T"] + e["U1"] + e["U2"] + e["U3"]
-    qd = x @ ss.Vx.T + u @ ss.Vu.T + du @ ss.Vdu.T
-    power_in = np.einsum("ti,ij,tj->t", qd, m.input_matrix(("strain", "tip_force")), u)
-    rate = power_in - 2 * e["R"]
-    balance = V - V[0] - np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(times))])
-    assert np.abs(balance).max() < 1e-4 * V.max()
-    assert simpson(2 * e["R"], x=times) > 0.1 * V.max()  # the core really dissipates
+    assert hist.V == pytest.approx(e["T"] + e["U1"] + e["U2"] + e["U3"], rel=1e-9, abs=1e-12 * hist.V.max())
+    assert np.abs(hist.balance_error()).max() < 1e-4 * hist.V.max()
+    assert simpson(hist.core_dissipation, x=times) > 0.1 * hist.V.max()  # the core really dissipates
+    assert np.abs(hist.piezo_power).max() > 0 and np.abs(hist.load_power).max() > 0
 
 
 @pytest.mark.parametrize("parameter", ["G2", "h2", "E1", "eta", "L", "rho3"])

@@ -1,0 +1,255 @@
+"""Closed-loop stability of static feedback on the piezo strain.
+
+A feedback law is eps = -sigma K y with y a tip output: ``displacement``
+(w(L)), ``velocity`` (w_t(L)) or ``pd`` (w(L) + tau w_t(L)). ``sign`` fixes
+sigma: ``"printed"`` is the thesis's eq 32 as printed (eps = -K w, sigma = +1);
+``"opposing"`` is the sign that opposes deflection, sigma = sign(dw(L)/d eps),
+found from the model's static sensitivity (c < 0, so sigma = -1).
+
+Critical gains are found directly on the loop transfer function G(s) from eps
+to y: 1 + sigma K G(i omega) = 0 needs Im G(i omega) = 0 (solved to machine
+precision by brentq) and K = -1 / (sigma Re G(i omega)); omega = 0 is a
+divergence (a real eigenvalue through zero), omega > 0 a flutter (a complex
+pair crossing the imaginary axis).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.optimize import brentq
+
+from .statespace import StateSpaceModel
+
+LAWS = ("displacement", "velocity", "pd")
+SIGNS = ("opposing", "printed")
+
+
+@dataclass(frozen=True)
+class FeedbackLaw:
+    """eps = -sigma K (w(L) * a + w_t(L) * b); ``tau`` [s] is the PD rate weight."""
+
+    law: str = "displacement"
+    sign: str = "opposing"
+    tau: float | None = None
+
+    def __post_init__(self):
+        if self.law not in LAWS:
+            raise ValueError(f"law: must be one of {LAWS}, got {self.law!r}")
+        if self.sign not in SIGNS:
+            raise ValueError(f"sign: must be one of {SIGNS}, got {self.sign!r}")
+        if self.tau is not None and not self.tau > 0:
+            raise ValueError(f"tau: must be > 0 s, got {self.tau!r}")
+
+
+@dataclass
+class Loop:
+    """The loop eps -> y of one law: y = C x + D eps + E eps', and sigma."""
+
+    ss: StateSpaceModel
+    C: np.ndarray
+    D: float
+    E: float
+    sigma: float
+    law: FeedbackLaw
+
+    def transfer(self, s) -> np.ndarray:
+        """G(s) from eps to y at complex frequencies s (vectorised by eigen-decomposition)."""
+        s = np.atleast_1d(np.asarray(s, dtype=complex))
+        lam, V = self._eig
+        left = self.C @ V
+        right = np.linalg.solve(V, self.ss.B[:, 0])
+        return (left * right) @ (1.0 / (s[None, :] - lam[:, None])) + self.D + s * self.E
+
+    def transfer_exact(self, s: complex) -> complex:
+        """G(s) by a linear solve (no eigen-decomposition), for refinement."""
+        n = self.ss.n_states
+        return complex(self.C @ np.linalg.solve(s * np.eye(n) - self.ss.A, self.ss.B[:, 0]) + self.D + s * self.E)
+
+    @property
+    def _eig(self):
+        if not hasattr(self, "_eig_cache"):
+            self._eig_cache = sla.eig(self.ss.A)
+        return self._eig_cache
+
+    def closed_loop_matrix(self, gain: float) -> np.ndarray:
+        """A of the loop closed with eps = -sigma K y (eps becomes a state if E != 0)."""
+        k = self.sigma * gain
+        A, B = self.ss.A, self.ss.B[:, :1]
+        if self.E == 0.0:
+            return A - B @ (k / (1.0 + k * self.D) * self.C[None, :])
+        # k E eps' = -(1 + k D) eps - k C x
+        row = np.r_[-k * self.C, -(1.0 + k * self.D)] / (k * self.E)
+        return np.block([[A, B], [row[None, :]]])
+
+    def eigenvalues(self, gain: float) -> np.ndarray:
+        return np.linalg.eigvals(self.closed_loop_matrix(gain))
+
+
+def feedback_loop(ss: StateSpaceModel, law: FeedbackLaw | str = "displacement", sign: str | None = None,
+                  tau: float | None = None) -> Loop:  # fmt: skip
+    """The loop of ``law`` on the ``strain`` input (first column of ``ss.B``)."""
+    if isinstance(law, str):
+        law = FeedbackLaw(law, sign or "opposing", tau)
+    if ss.inputs[0] != "strain":
+        raise ValueError(f"inputs: the first input must be 'strain', got {ss.inputs}")
+    Cw, Dw, Ew = ss.output("tip_displacement")
+    Cv, Dv, Ev = ss.output("tip_velocity")
+    if law.law == "pd":
+        tau = law.tau if law.tau is not None else _default_tau(ss)
+        a, b = 1.0, tau
+    else:
+        a, b = (1.0, 0.0) if law.law == "displacement" else (0.0, 1.0)
+    C, D, E = a * Cw + b * Cv, a * Dw[0] + b * Dv[0], a * Ew[0] + b * Ev[0]
+    static = float(Cw @ np.linalg.solve(-ss.A, ss.B[:, 0]) + Dw[0])
+    sigma = 1.0 if law.sign == "printed" else float(np.sign(static))
+    return Loop(ss, C, float(D), float(E), sigma, law)
+
+
+def _default_tau(ss: StateSpaceModel) -> float:
+    """1 / omega_1: rate and displacement weigh alike at the first mode."""
+    lam = np.linalg.eigvals(ss.A)
+    osc = lam[np.abs(lam.imag) > 1e-9 * np.abs(lam).max()]
+    return 1.0 / np.abs(osc).min()
+
+
+@dataclass(frozen=True)
+class CriticalGain:
+    """A gain where a closed-loop eigenvalue reaches the imaginary axis."""
+
+    gain: float
+    type: str  # "flutter" | "divergence"
+    frequency_rad_s: float
+    destabilising: bool
+
+    def to_dict(self) -> dict:
+        return {"gain": self.gain, "type": self.type, "frequency_rad_s": self.frequency_rad_s,
+                "destabilising": self.destabilising}  # fmt: skip
+
+
+@dataclass
+class StabilityResult:
+    """Critical gains of one law up to ``gain_max``; ``stable_up_to`` is the
+    first destabilising gain (``gain_max`` if none, with ``stable_at_max``)."""
+
+    law: FeedbackLaw
+    critical_gains: list[CriticalGain]
+    stable_up_to: float
+    gain_max: float
+    open_loop_stable: bool
+    sigma: float
+
+    def to_dict(self) -> dict:
+        return {
+            "law": self.law.law, "sign": self.law.sign, "sigma": self.sigma,
+            "critical_gains": [c.to_dict() for c in self.critical_gains],
+            "stable_up_to": self.stable_up_to, "gain_max": self.gain_max,
+            "open_loop_stable": self.open_loop_stable,
+        }  # fmt: skip
+
+
+def _frequency_grid(loop: Loop, points_per_decade: int = 400) -> np.ndarray:
+    lam = loop._eig[0]
+    mags = np.abs(lam[np.abs(lam) > 0])
+    lo, hi = np.log10(mags.min()) - 3, np.log10(mags.max()) + 2
+    grid = np.logspace(lo, hi, int((hi - lo) * points_per_decade))
+    # Crowd the grid around every lightly damped pole, where Im G turns fastest.
+    around = [abs(l.imag) * (1 + np.linspace(-0.2, 0.2, 81) * max(abs(l.real / l.imag), 1e-4))
+              for l in lam if l.imag > 0]  # fmt: skip
+    return np.unique(np.concatenate([grid, *around])) if around else grid
+
+
+def critical_gains(loop: Loop, gain_max: float) -> StabilityResult:
+    """All crossings for 0 < K <= ``gain_max``, each solved to machine precision."""
+    if not gain_max > 0:
+        raise ValueError(f"gain_max: must be > 0, got {gain_max!r}")
+    found: list[CriticalGain] = []
+    g0 = loop.transfer_exact(0.0)
+    if g0.real != 0:
+        found.append(CriticalGain(-1.0 / (loop.sigma * g0.real), "divergence", 0.0, True))
+    grid = _frequency_grid(loop)
+    im = loop.transfer(1j * grid).imag
+    for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
+        w = brentq(lambda om: loop.transfer_exact(1j * om).imag, grid[i], grid[i + 1], xtol=1e-300, rtol=1e-15)
+        found.append(CriticalGain(-1.0 / (loop.sigma * loop.transfer_exact(1j * w).real), "flutter", w, True))
+    found = sorted((c for c in found if 0 < c.gain <= gain_max), key=lambda c: c.gain)
+    open_stable = bool(np.max(np.linalg.eigvals(loop.ss.A).real) < 0)
+    classified = [_classify(loop, c) for c in found]
+    first = next((c.gain for c in classified if c.destabilising), None)
+    return StabilityResult(loop.law, classified, first if first is not None else gain_max, gain_max,
+                           open_stable, loop.sigma)  # fmt: skip
+
+
+def _classify(loop: Loop, c: CriticalGain) -> CriticalGain:
+    """Does the closed loop gain right-half-plane eigenvalues as K passes c.gain?"""
+    d = 1e-6 * c.gain
+    before = np.sum(loop.eigenvalues(c.gain - d).real > 0)
+    after = np.sum(loop.eigenvalues(c.gain + d).real > 0)
+    return CriticalGain(c.gain, c.type, c.frequency_rad_s, bool(after > before))
+
+
+def max_real_part(loop: Loop, gains) -> np.ndarray:
+    """Largest real part of the closed-loop eigenvalues [1/s] at each gain."""
+    return np.array([loop.eigenvalues(k).real.max() for k in np.atleast_1d(gains)])
+
+
+def closed_loop_amplitude(loop: Loop, gains, omega: float, load_column: int = 1, load: float = 1.0) -> np.ndarray:
+    """Steady tip amplitude [m] under a harmonic load (input column ``load_column``
+    of ``ss.B``, amplitude ``load``) at ``omega`` [rad/s], for each gain."""
+    ss = loop.ss
+    Cw, Dw, _ = ss.output("tip_displacement")
+    n = ss.n_states
+    X = np.linalg.solve(1j * omega * np.eye(n) - ss.A, ss.B)  # open loop, all inputs
+    gw_load, gw_eps = Cw @ X[:, load_column] + Dw[load_column], Cw @ X[:, 0] + Dw[0]
+    gy_load = loop.C @ X[:, load_column]  # tip outputs are of massive coordinates: no feedthrough from the load
+    gy_eps = loop.transfer(1j * omega)[0]
+    out = []
+    for k in np.atleast_1d(gains):
+        eps = -loop.sigma * k * gy_load / (1.0 + loop.sigma * k * gy_eps)
+        out.append(abs(load * (gw_load + gw_eps * eps)))
+    return np.array(out)
+
+
+@dataclass
+class StabilityMap:
+    """First destabilising gain against one problem parameter."""
+
+    parameter: str
+    values: np.ndarray
+    critical_gain: np.ndarray  # NaN-free: gain_max where stable throughout
+    type: list[str]
+    gain_max: float
+    law: FeedbackLaw = field(default_factory=FeedbackLaw)
+
+    def plot(self, ax=None):
+        """Stable region below the curve; returns the axes."""
+        import matplotlib.pyplot as plt
+
+        ax = ax or plt.gca()
+        ax.plot(self.values, self.critical_gain, "k-")
+        ax.fill_between(self.values, 0, self.critical_gain, alpha=0.2, label="stable")
+        ax.set_xlabel(self.parameter)
+        ax.set_ylabel(f"critical gain ({self.law.law}, {self.law.sign})")
+        ax.set_xscale("log")
+        ax.legend()
+        return ax
+
+
+def stability_map(model, parameter: str, values, law: FeedbackLaw | str = "displacement",
+                  gain_max: float = 100.0) -> StabilityMap:  # fmt: skip
+    """Critical gain of ``law`` as the model parameter ``parameter`` (e.g. G2, h2) varies."""
+    from .statespace import state_space
+
+    if isinstance(law, str):
+        law = FeedbackLaw(law)
+    values = np.asarray(values, dtype=float)
+    gains, kinds = [], []
+    for v in values:
+        loop = feedback_loop(state_space(model.with_parameters(**{parameter: v}), ("strain", "tip_force")), law)
+        res = critical_gains(loop, gain_max)
+        first = next((c for c in res.critical_gains if c.destabilising), None)
+        gains.append(first.gain if first else gain_max)
+        kinds.append(first.type if first else "stable")
+    return StabilityMap(parameter, values, np.array(gains), kinds, gain_max, law)

@@ -1,0 +1,58 @@
+"""Model build, modal analysis and exact-reference times for n_modes in {4, 8, 16, 32}.
+
+Prints absolute times and ratios against the exact transfer-matrix reference
+measured in the same run (same problem, same number of frequencies). Target:
+building and analysing a 10-mode model in under 0.5 s (a fresh symbolic build,
+no cache).
+
+    .venv/bin/python benchmarks/bench_model.py [PROBLEM]
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from acld_opt import exact, load_problem
+from acld_opt.modal import modal_analysis
+from acld_opt.model import _symbolic, build_model
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def best_of(fn, repeat=3):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(path: str | None = None) -> None:
+    problem = load_problem(path or ROOT / "problems" / "thesis_table1.toml")
+    count = 4
+    t_exact = best_of(lambda: exact.natural_frequencies(problem, count), repeat=2)
+    print(f"{problem.name}: exact reference, {count} frequencies: {t_exact * 1e3:.1f} ms")
+    print(f"{'n_modes':>7} {'build [ms]':>11} {'modal [ms]':>11} {'build/exact':>12} {'modal/exact':>12}")
+    for n in (4, 8, 16, 32):
+        def fresh_build():
+            _symbolic.cache_clear()
+            return build_model(problem, n)
+
+        t_build = best_of(fresh_build)
+        model = build_model(problem, n)
+        t_modal = best_of(lambda: modal_analysis(model, min(count, n)))
+        print(f"{n:>7} {t_build * 1e3:>11.1f} {t_modal * 1e3:>11.2f} {t_build / t_exact:>12.3f} {t_modal / t_exact:>12.4f}")
+
+    def ten_modes():
+        _symbolic.cache_clear()
+        modal_analysis(build_model(problem, 10), 5)
+
+    t10 = best_of(ten_modes)
+    print(f"10-mode model, build + modal analysis: {t10:.3f} s (target < 0.5 s): {'PASS' if t10 < 0.5 else 'FAIL'}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1] if len(sys.argv) > 1 else None)

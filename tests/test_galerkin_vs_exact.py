@@ -1,0 +1,90 @@
+"""One problem, many methods: the Ritz-Galerkin model against the exact transfer-matrix
+solution (which shares no code with it), on every bundled problem and end condition."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acld_opt import exact, load_problem
+from acld_opt.modal import modal_analysis
+from acld_opt.model import build_model
+from acld_opt.statespace import state_space
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+THESIS = load_problem(PROBLEMS / "thesis_table1.toml")
+CLD = load_problem(PROBLEMS / "plump_cld_pvf2.toml")
+
+END_CONDITIONS = {
+    "cantilever-root-clamped-tip-free": (THESIS, {}),
+    "cantilever-root-free-tip-free": (THESIS, {"constraining_layer.root": "free"}),
+    "cantilever-root-clamped-tip-tied": (THESIS, {"constraining_layer.tip": "tied"}),
+    "cantilever-root-free-tip-tied": (THESIS, {"constraining_layer.root": "free", "constraining_layer.tip": "tied"}),
+    "pinned-pinned": (THESIS, {"beam.supports": "pinned-pinned", "constraining_layer.root": "free"}),
+    "clamped-clamped-root-clamped": (THESIS, {"beam.supports": "clamped-clamped"}),
+    "clamped-clamped-tied": (THESIS, {"beam.supports": "clamped-clamped", "constraining_layer.tip": "tied"}),
+    "clamped-clamped-free-free": (THESIS, {"beam.supports": "clamped-clamped", "constraining_layer.root": "free"}),
+    "tip-mass-root-clamped-tip-free": (CLD, {"constraining_layer.root": "clamped", "constraining_layer.tip": "free"}),
+    "axial-inertia": (THESIS, {"discretisation.axial_inertia": True}),
+}
+CASES = {p.stem: load_problem(p) for p in sorted(PROBLEMS.glob("*.toml"))}
+CASES.update({name: base.replace(**change) for name, (base, change) in END_CONDITIONS.items()})
+
+
+@pytest.mark.parametrize("name", CASES)
+def test_first_five_modes_match_exact_at_default_n_modes(name):
+    problem = CASES[name]
+    galerkin = modal_analysis(build_model(problem), 5)
+    ref = exact.natural_frequencies(problem, 5)
+    assert galerkin.frequencies_hz == pytest.approx(ref.frequencies_hz, rel=1e-4)
+    # Loss factors relative to themselves (bare beams: exactly zero in both).
+    assert galerkin.loss_factors == pytest.approx(ref.loss_factors, rel=1e-4, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["thesis_table1", "cantilever-root-free-tip-tied", "pinned-pinned",
+                                  "clamped-clamped-root-clamped", "plump_cld_steel"])  # fmt: skip
+def test_static_and_harmonic_fields_match_exact(name):
+    problem = CASES[name]
+    m = build_model(problem)
+    L = problem.beam.length
+    x = np.linspace(0, L, 9)
+    loads = {"strain": 1e-4, "line_load": 3.0}
+    B = m.input_matrix(tuple(loads)) @ np.array(list(loads.values()))
+    for omega in (0.0, 0.7 * modal_analysis(m, 1).angular_frequencies[0]):
+        K = m.complex_stiffness() - omega**2 * m.matrices["M"]
+        q = np.linalg.solve(K, B)
+        ref = exact.harmonic_response(problem, omega, core="complex", x=x, **loads)
+        for field, galerkin in (("w", m.field_rows("w", x) @ q), ("u1", m.field_rows("u1", x) @ q),
+                                ("u3", m.field_rows("u3", x) @ q)):  # fmt: skip
+            expected = getattr(ref, field)
+            scale = np.abs(expected).max()
+            assert np.abs(galerkin - expected).max() < 1e-5 * scale, (field, omega)
+
+
+def test_one_problem_many_methods_static_sensitivity():
+    """c = dw(L)/d eps of Table 1 in SI by four routes: closed form (physics notes),
+    exact ODE solution, Galerkin statics, and the DC gain of the Kelvin-Voigt state space."""
+    from tests.test_model import static_c_closed_form
+
+    m = build_model(THESIS)
+    closed = static_c_closed_form(THESIS)
+    ode = exact.tip_strain_sensitivity(THESIS)
+    galerkin = (m.field_rows("w", THESIS.beam.length) @ np.linalg.solve(m.stiffness, m.input_matrix(("strain",))))[0, 0]
+    ss = state_space(m, ("strain",))
+    C, D, _ = ss.output("tip_displacement")
+    dc = float(C @ np.linalg.solve(-ss.A, ss.B[:, 0]) + D[0])
+    assert [ode, galerkin, dc] == pytest.approx([closed] * 3, rel=1e-6)
+    assert closed == pytest.approx(-0.7095, abs=5e-5)
+
+
+def test_one_problem_many_methods_harmonic_tip_amplitude():
+    """Uncontrolled tip response at 100 rad/s with the Kelvin-Voigt core: exact ODE
+    solution against the state-space frequency response."""
+    p = THESIS
+    omega, F = p.excitation.frequency, p.excitation.amplitude
+    ref = exact.harmonic_response(p, omega, tip_force=F, core="kelvin-voigt", x=[p.beam.length])
+    ss = state_space(build_model(p), ("tip_force",))
+    C, D, _ = ss.output("tip_displacement")
+    g = C @ np.linalg.solve(1j * omega * np.eye(ss.n_states) - ss.A, ss.B[:, 0]) + D[0]
+    assert complex(g * F) == pytest.approx(complex(ref.tip_deflection), rel=1e-6)
+    assert abs(ref.tip_deflection) == pytest.approx(0.0050, rel=2e-3)
