@@ -98,6 +98,33 @@ def cmd_stability(args) -> dict:
     return result
 
 
+def cmd_reproduce(args) -> dict:
+    from .thesis import reproduce_table2
+
+    r = reproduce_table2(load_problem(_problem_path(args.problem)))
+    result = r.to_dict()
+    if not args.json:
+        print(f"Thesis Table 2 -- {r.label}")
+        print(f"  scheme: static Baz beam each step with the strain of the previous step, eps_k = Kg w_k (opposing),")
+        print(f"  dt = {r.dt:g} s, max |w(L)| over {r.window_periods:g} load periods from rest")
+        print(f"  calibration: {r.calibration}: c = {r.calibrated_c:.6f} (1/c = {1 / r.calibrated_c:.4f});"
+              f" Table 1 would need G2 = {r.equivalent_g2_pa:.4g} Pa or E1 = {r.equivalent_e1_pa:.4g} Pa")
+        print(f"  continuous: {r.continuous_label}; eps = +Kg w(L) (opposing), steady amplitude at {r.omega:g} rad/s")
+        print(f"{'Kg':>6} {'thesis max w':>13} {'scheme max w':>13} {'continuous':>11}")
+        for row in r.rows:
+            scheme = f"{row.scheme_max_w:13.5f}" if not row.scheme_diverges else f"{'diverges':>13}"
+            print(f"{row.kg:>6g} {row.thesis_max_w:>13.4f} {scheme} {row.continuous_max_w:>11.6f}")
+        print(f"scheme optimum Kg_opt = {r.kg_opt:.4f} (thesis {r.thesis_kg_opt}), attenuation {100 * r.attenuation:.1f}%"
+              f" (thesis {100 * r.thesis_attenuation:.0f}%), blow-up at Kg = 1/c = {r.kg_crit:.4f}")
+        inst = r.continuous_instability
+        if inst is not None:
+            print(f"continuous model, law as printed (eps = -Kg w): loses stability at Kg = {inst.gain:.6g}"
+                  f" ({inst.type}, {inst.frequency_rad_s:.4g} rad/s)")
+        print(f"continuous model, opposing sign: stable for 0 <= Kg <= {r.continuous_opposing_stable_up_to:g}:"
+              f" {'yes' if r.continuous_opposing_stable else 'NO'}")
+    return result
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acld-opt",
@@ -136,6 +163,17 @@ def build_parser() -> argparse.ArgumentParser:
     stab.add_argument("--n-modes", type=_positive_int, default=None, metavar="N", help="Ritz functions per field")
     stab.add_argument("--json", action="store_true", help="print JSON instead of text")
     stab.set_defaults(run=cmd_stability)
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="reproduce a table of a seed document (labelled as a reproduction)",
+        description="Reproduce a published table. thesis-table2: the ACLD thesis's Table 2 by its own "
+        "simulation scheme (one calibrated sensitivity, named and reported) beside the continuous-time model.",
+    )
+    rep.add_argument("table", choices=("thesis-table2",), help="which table")
+    rep.add_argument("--problem", default=None, metavar="PROBLEM", help=f"problem file (default: {DEFAULT_PROBLEM.name})")
+    rep.add_argument("--json", action="store_true", help="print JSON instead of text")
+    rep.set_defaults(run=cmd_reproduce)
     return parser
 
 

@@ -4,7 +4,7 @@ This module is an *independent* reference for the Galerkin model: it shares
 nothing with it except the data classes of :mod:`acld_opt.problem`.  The
 governing ordinary differential equations in x are written as a first-order
 system ``y' = A(lambda) y + f`` and solved through transfer matrices
-(``scipy.linalg.expm``) with multiple shooting; natural frequencies are roots
+(matrix exponentials) with multiple shooting; natural frequencies are roots
 of the boundary determinant.
 
 Model (per unit width; layer 1 = constraining, 2 = core, 3 = base)
@@ -73,15 +73,18 @@ entire function of lambda whose zeros are the eigenvalues.
 Eigenvalues: the lossless determinant is real; its sign is scanned on a grid
 uniform in ``s = L (lambda m / D)^(1/4)`` (the bending wavenumber of the
 uncoupled layers, an upper bound of the true one; bending modes are about pi
-apart in s), step pi/16, halved until the number of sign changes in each
-4 pi chunk is stable (at least once, so the final step is <= pi/32).  Each
-bracket is solved by Brent's method on ``det`` divided by a constant
-(logarithms avoid overflow).  The roots are then continued in the loss
-factor ``0 -> eta`` (adaptive steps, secant predictor, complex secant
-corrector on ``det`` with the scaling held fixed, guard against jumping to a
-neighbouring root); converged roots agree with closed forms to ~1e-15
-relative.  Limitation: two eigenvalues closer than the final grid step in s
-(or a double root) would not be bracketed by the sign scan.
+apart in s), step ~pi/16 (incommensurate with pi so that exact roots such as
+the pinned-pinned s = n pi do not sit on grid points), halved until the
+number of sign changes in each chunk of 64 steps is stable (at least once,
+so the final step is ~pi/32).  Each bracket is solved by Brent's method on
+``det`` divided by a constant (logarithms avoid overflow).  The roots are
+then continued in the loss factor ``0 -> eta`` (adaptive steps, secant
+predictor, complex secant corrector on ``det`` with the scaling held fixed,
+guard against jumping to a neighbouring root); converged roots agree with
+closed forms to ~1e-15 relative.  Limitation: two eigenvalues closer than
+the final grid step in s (or a double root) would not be bracketed by the
+sign scan.  Matrix exponentials use a local scaling-and-squaring Taylor
+routine (:func:`_expm`, checked against ``scipy.linalg.expm`` in the tests).
 """
 
 from __future__ import annotations
@@ -113,6 +116,29 @@ _EPS, _F, _P, _M = range(4)
 _SUPPORTS = ("clamped-free", "pinned-pinned", "clamped-clamped")
 _MAX_SEGMENTS = 4000
 _GROWTH_PER_SEGMENT = 2.0
+
+
+def _expm(X: np.ndarray) -> np.ndarray:
+    """Matrix exponential of one matrix or a stack (``X[..., n, n]``).
+
+    Scaling and squaring with a degree-18 Taylor polynomial (truncation
+    error < 1e-17 for norm <= 1/2), numpy matmul only.  Used instead of
+    ``scipy.linalg.expm`` because the latter's LAPACK-threaded Pade step is
+    up to 1000x slower for these small matrices when OpenBLAS threads compete
+    with other processes; the scaled ODE matrices here are well balanced, so
+    Taylor is as accurate as Pade.
+    """
+    X = np.asarray(X)
+    nrm = float(np.max(np.sum(np.abs(X), axis=-1))) if X.size else 0.0
+    sq = max(0, int(math.ceil(math.log2(nrm / 0.5)))) if nrm > 0.5 else 0
+    Y = X / (2.0**sq)
+    eye = np.eye(X.shape[-1], dtype=X.dtype)
+    P = np.broadcast_to(eye, X.shape).copy()
+    for kk in range(18, 0, -1):
+        P = eye + np.matmul(Y, P) / kk
+    for _ in range(sq):
+        P = np.matmul(P, P)
+    return P
 
 
 # --------------------------------------------------------------------------
@@ -462,10 +488,10 @@ class _Model:
             Aaug = np.zeros((n + 1, n + 1), dtype=Ah.dtype)
             Aaug[:n, :n] = Ah
             Aaug[:n, n] = fh * loads[_P]
-            E = sla.expm(Aaug / N)
+            E = _expm(Aaug / N)
             Phi, gv = E[:n, :n], E[:n, n]
         else:
-            Phi, gv = sla.expm(Ah / N), None
+            Phi, gv = _expm(Ah / N), None
         ab = np.zeros((kl + ku + 1, size), dtype=dt)
         a_idx = np.arange(n)[:, None]
         b_idx = np.arange(n)[None, :]
@@ -533,7 +559,7 @@ class _Model:
         j = np.clip(np.floor(xi * N + 1e-12).astype(int), 0, N)
         d = xi - j / N
         d[np.abs(d) < 1e-15] = 0.0
-        Ed = sla.expm(Aaug[None, :, :] * d[:, None, None])
+        Ed = _expm(Aaug[None, :, :] * d[:, None, None])
         Yj = np.concatenate([Y[j], np.ones((len(xi), 1), dtype=Y.dtype)], axis=1)
         out = np.einsum("pab,pb->pa", Ed, Yj)[:, :n] * S
         yL = Y[N] * S
@@ -749,8 +775,10 @@ def _real_roots(model: _Model, count: int):
     def sign_at(lam):
         return model.logdet(lam, g, model.sigma(lam, g))[0]
 
-    ds = math.pi / 16.0
-    chunk = 4.0 * math.pi
+    # grid step incommensurate with pi, so that exact roots such as the
+    # pinned-pinned s = n pi do not fall on grid points
+    ds = math.pi / 16.0 * 0.991735
+    chunk = 64 * ds
     roots: list[float] = []
     s_lo = 0.0
     sign_lo = sign_at(0.0)
@@ -794,7 +822,16 @@ def _real_roots(model: _Model, count: int):
                 ph, ld = model.logdet(lam, g, S)
                 return ph * math.exp(min(ld - ref, 700.0)) if ph != 0.0 else 0.0
 
-            roots.append(brentq(f, la, lb, xtol=1e-300, rtol=1e-15, maxiter=200))
+            fa, fb = f(la), f(lb)
+            if fa == 0.0 or fb == 0.0:
+                roots.append(la if fa == 0.0 else lb)
+            elif fa * fb > 0:
+                # an end point is a root to rounding (its sign is noise):
+                # take the end with the smaller |det| and polish it
+                x0 = la if abs(fa) < abs(fb) else lb
+                roots.append(_secant_complex(model, x0, g)[0].real)
+            else:
+                roots.append(brentq(f, la, lb, xtol=1e-300, rtol=1e-15, maxiter=200))
         s_lo, sign_lo = s_hi, signs[-1]
         if sign_lo == 0.0:  # pragma: no cover - landed exactly on a root
             s_lo += 1e-9
