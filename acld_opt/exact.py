@@ -118,29 +118,6 @@ _MAX_SEGMENTS = 4000
 _GROWTH_PER_SEGMENT = 2.0
 
 
-def _expm(X: np.ndarray) -> np.ndarray:
-    """Matrix exponential of one matrix or a stack (``X[..., n, n]``).
-
-    Scaling and squaring with a degree-18 Taylor polynomial (truncation
-    error < 1e-17 for norm <= 1/2), numpy matmul only.  Used instead of
-    ``scipy.linalg.expm`` because the latter's LAPACK-threaded Pade step is
-    up to 1000x slower for these small matrices when OpenBLAS threads compete
-    with other processes; the scaled ODE matrices here are well balanced, so
-    Taylor is as accurate as Pade.
-    """
-    X = np.asarray(X)
-    nrm = float(np.max(np.sum(np.abs(X), axis=-1))) if X.size else 0.0
-    sq = max(0, int(math.ceil(math.log2(nrm / 0.5)))) if nrm > 0.5 else 0
-    Y = X / (2.0**sq)
-    eye = np.eye(X.shape[-1], dtype=X.dtype)
-    P = np.broadcast_to(eye, X.shape).copy()
-    for kk in range(18, 0, -1):
-        P = eye + np.matmul(Y, P) / kk
-    for _ in range(sq):
-        P = np.matmul(P, P)
-    return P
-
-
 # --------------------------------------------------------------------------
 # results
 # --------------------------------------------------------------------------
@@ -488,10 +465,10 @@ class _Model:
             Aaug = np.zeros((n + 1, n + 1), dtype=Ah.dtype)
             Aaug[:n, :n] = Ah
             Aaug[:n, n] = fh * loads[_P]
-            E = _expm(Aaug / N)
+            E = sla.expm(Aaug / N)
             Phi, gv = E[:n, :n], E[:n, n]
         else:
-            Phi, gv = _expm(Ah / N), None
+            Phi, gv = sla.expm(Ah / N), None
         ab = np.zeros((kl + ku + 1, size), dtype=dt)
         a_idx = np.arange(n)[:, None]
         b_idx = np.arange(n)[None, :]
@@ -559,7 +536,7 @@ class _Model:
         j = np.clip(np.floor(xi * N + 1e-12).astype(int), 0, N)
         d = xi - j / N
         d[np.abs(d) < 1e-15] = 0.0
-        Ed = _expm(Aaug[None, :, :] * d[:, None, None])
+        Ed = sla.expm(Aaug[None, :, :] * d[:, None, None])
         Yj = np.concatenate([Y[j], np.ones((len(xi), 1), dtype=Y.dtype)], axis=1)
         out = np.einsum("pab,pb->pa", Ed, Yj)[:, :n] * S
         yL = Y[N] * S

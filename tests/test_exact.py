@@ -464,22 +464,3 @@ def test_unsupported_combinations():
         exact.natural_frequencies(dataclasses.replace(treated(), constraining_layer=None))
     with pytest.raises(ValueError, match="clamped-free"):
         exact.tip_strain_sensitivity(treated(root="free", supports="clamped-clamped"))
-
-
-def test_local_expm_matches_scipy():
-    """The module's Taylor scaling-and-squaring expm agrees with
-    scipy.linalg.expm on the scaled ODE matrices it is used for."""
-    from scipy.linalg import expm
-
-    worst = 0.0
-    for p in (treated(), treated(G2=0.35e10), treated(root="free", tip="tied", axial_inertia=True), bare()):
-        model = exact._Model(p)
-        for lam in (0.0, 1e5, 1e8, 1e10, 3e8 * (1 + 1.5j)):
-            for eta in (0.0, 1.5):
-                g = model.g_of(eta)
-                A, _ = model.ode(lam, g, model.sigma(lam, g))
-                N = model.segments(A)
-                for X in (A / N, A / (3 * N)):
-                    E = expm(X)
-                    worst = max(worst, np.max(np.abs(exact._expm(X) - E)) / np.max(np.abs(E)))
-    assert worst < 1e-13
