@@ -125,6 +125,34 @@ def cmd_reproduce(args) -> dict:
     return result
 
 
+class _Progress:
+    """One stderr line per step, with the elapsed time: visible on anything slower than a second."""
+
+    def __init__(self, quiet: bool):
+        import time
+
+        self.quiet, self.t0, self.time = quiet, time.perf_counter(), time.perf_counter
+
+    def __call__(self, message: str) -> None:
+        if not self.quiet:
+            print(f"[{self.time() - self.t0:5.1f} s] {message}", file=sys.stderr, flush=True)
+
+
+def cmd_design(args) -> dict:
+    from .design import DesignSettings, design_report
+
+    if args.json and Path(args.json).exists():
+        raise FileExistsError(f"--json: {args.json} exists; choose another name (nothing was overwritten)")
+    problem = load_problem(_problem_path(args.problem))
+    settings = DesignSettings(objective=args.objective, law=args.law, n_modes=args.design_modes, alpha=args.alpha)
+    report = design_report(problem, settings, progress=_Progress(args.quiet), plots=args.plots)
+    result = report.to_dict()
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=2) + "\n", encoding="utf-8")
+    print(report.text())
+    return result
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acld-opt",
@@ -164,6 +192,27 @@ def build_parser() -> argparse.ArgumentParser:
     stab.add_argument("--json", action="store_true", help="print JSON instead of text")
     stab.set_defaults(run=cmd_stability)
 
+    des = sub.add_parser(
+        "design",
+        help="design, certify and check a feedback gain (the main job)",
+        description="Optimise static feedback gains on the continuous-time model (Lyapunov-constrained NLP, "
+        "IPOPT), certify them by an LMI (cvxpy), check the objective with the simulator, and compare with "
+        "LQR, the collocation bound and the thesis scheme's optimum.",
+    )
+    des.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
+    des.add_argument("--objective", choices=("h2", "amplitude", "peak", "decay"), default="h2",
+                     help="h2: ||w(L)||^2 + r ||eps||^2 after a load impulse (default); amplitude at the excitation"
+                          " frequency (needs max_strain); peak over a band; decay rate")  # fmt: skip
+    des.add_argument("--law", choices=("displacement", "velocity", "slope_rate", "pd", "state"), default="displacement",
+                     help="fed-back output(s): eps = -K y (default displacement: y = w(L))")  # fmt: skip
+    des.add_argument("--alpha", type=float, default=0.0, metavar="A", help="required decay margin [1/s] (default 0)")
+    des.add_argument("--design-modes", type=_positive_int, default=4, metavar="N",
+                     help="bending modes in the design model (default 4)")  # fmt: skip
+    des.add_argument("--json", default=None, metavar="FILE", help="write the results as JSON to FILE")
+    des.add_argument("--plots", default=None, metavar="DIR", help="write PNG plots to DIR")
+    des.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    des.set_defaults(run=cmd_design)
+
     rep = sub.add_parser(
         "reproduce",
         help="reproduce a table of a seed document (labelled as a reproduction)",
@@ -185,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     except (ProblemError, ValueError, ArithmeticError, OSError) as exc:
         print(f"acld-opt: error: {exc}", file=sys.stderr)
         return 1
-    if args.json:
+    if args.json and args.command != "design":
         print(json.dumps(result, indent=2))
     return 0
 

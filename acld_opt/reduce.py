@@ -64,9 +64,14 @@ class ReducedModel:
 
 
 def modal_reduction(ss: StateSpaceModel, n_modes: int,
-                    outputs=("tip_displacement", "tip_velocity", "tip_slope", "tip_slope_rate")) -> ReducedModel:  # fmt: skip
+                    outputs=("tip_displacement", "tip_velocity", "tip_slope", "tip_slope_rate"),
+                    method: str = "residualise") -> ReducedModel:  # fmt: skip
     """Keep the ``n_modes`` lowest oscillatory modes (and any real relaxation mode
-    slower than them); residualise everything else."""
+    slower than them); ``method="residualise"`` sets the rest to their quasi-static
+    values (exact DC gain, but a feedthrough D, also on rate outputs),
+    ``"truncate"`` drops them (no feedthrough: what feedback design and H2 need)."""
+    if method not in ("residualise", "truncate"):
+        raise ValueError(f"method: must be 'residualise' or 'truncate', got {method!r}")
     from .controllability import energy_coordinates
 
     if n_modes < 1:
@@ -108,7 +113,10 @@ def modal_reduction(ss: StateSpaceModel, n_modes: int,
     Ass, Asf, Afs, Aff = Am[:k, :k], Am[:k, k:], Am[k:, :k], Am[k:, k:]
     Bs, Bf = Bm[:k], Bm[k:]
     # Invariant subspaces: Asf, Afs vanish up to round-off; residualise the fast part.
-    X = np.linalg.solve(Aff, np.hstack([Afs, Bf])) if k < Am.shape[0] else np.zeros((0, k + B.shape[1]))
+    if k < Am.shape[0] and method == "residualise":
+        X = np.linalg.solve(Aff, np.hstack([Afs, Bf]))
+    else:
+        X = np.zeros((Am.shape[0] - k, k + B.shape[1]))
     Ar = Ass - Asf @ X[:, :k]
     Br = Bs - Asf @ X[:, k:]
     # Energy scaling of the kept pairs: make |z|^2 = |R x|^2 on the kept subspace.

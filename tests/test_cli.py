@@ -1,0 +1,73 @@
+"""The acld-opt command line: JSON shapes, exit codes and one-line errors."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PROBLEM = str(ROOT / "problems" / "thesis_table1.toml")
+
+
+def run(*args, check=True):
+    proc = subprocess.run([sys.executable, "-m", "acld_opt.cli", *args], capture_output=True, text=True, cwd=ROOT)
+    if check:
+        assert proc.returncode == 0, proc.stderr
+    return proc
+
+
+def test_modes_json_matches_the_exact_reference():
+    out = json.loads(run("modes", PROBLEM, "--json").stdout)
+    assert set(out) >= {"frequencies_hz", "loss_factors", "n_modes", "reference"}
+    assert out["n_modes"] == 14 and len(out["frequencies_hz"]) == 5
+    for f, fr in zip(out["frequencies_hz"], out["reference"]["frequencies_hz"]):
+        assert f == pytest.approx(fr, rel=1e-4)
+    assert out["frequencies_hz"][0] == pytest.approx(88.9498, rel=1e-5)
+
+
+def test_stability_json_printed_sign():
+    out = json.loads(run("stability", PROBLEM, "--law", "displacement", "--sign", "printed",
+                         "--gain-max", "2", "--json").stdout)  # fmt: skip
+    first = out["critical_gains"][0]
+    assert first["type"] == "flutter" and first["gain"] == pytest.approx(0.22873, rel=1e-4)
+    assert out["stable_up_to"] == pytest.approx(first["gain"], rel=1e-12)
+
+
+def test_reproduce_json():
+    out = json.loads(run("reproduce", "thesis-table2", "--json").stdout)
+    assert set(out) >= {"rows", "kg_opt", "kg_crit", "attenuation", "calibrated_c", "equivalent_g2_pa"}
+    assert 15.0 <= out["kg_opt"] <= 16.7
+
+
+def test_design_writes_json_and_refuses_to_overwrite(tmp_path):
+    target = tmp_path / "design.json"
+    proc = run("design", "--json", str(target), "--quiet")
+    out = json.loads(target.read_text())
+    assert set(out) >= {"gains", "objective", "certified", "decay_margin", "simulated_objective", "lqr_objective",
+                        "collocation_bound", "thesis_scheme_kg_opt"}  # fmt: skip
+    assert out["certified"] is True and out["lqr_objective"] <= out["objective"]
+    assert out["collocation_bound"] <= out["objective"]
+    assert "certificate" in proc.stdout
+    again = run("design", "--json", str(target), "--quiet", check=False)
+    assert again.returncode == 1 and "exists" in again.stderr
+    assert json.loads(target.read_text()) == out  # untouched
+
+
+@pytest.mark.parametrize("args,message", [
+    (("modes", "missing.toml"), "no such problem file"),
+    (("modes", PROBLEM, "--n-modes", "0"), "must be >= 1"),
+    (("stability", PROBLEM, "--gain-max", "-1"), "must be a finite number > 0"),
+    (("design", PROBLEM, "--objective", "amplitude", "--quiet"), "max_strain"),
+])  # fmt: skip
+def test_errors_are_one_line_and_non_zero(args, message):
+    proc = run(*args, check=False)
+    assert proc.returncode != 0
+    last = proc.stderr.strip().splitlines()[-1]
+    assert message in last and "Traceback" not in proc.stderr
+
+
+def test_every_command_has_help():
+    for cmd in ("modes", "stability", "reproduce", "design"):
+        assert "usage:" in run(cmd, "--help").stdout

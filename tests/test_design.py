@@ -1,0 +1,123 @@
+"""Gain design: the Lyapunov-constrained NLP against independent references
+(a scalar search on the numpy objective, the simulator, LQR, an LMI)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from acld_opt import ProblemError, load_problem
+from acld_opt.design import (
+    DesignSettings,
+    certify,
+    design_plant,
+    lqr_baseline,
+    objective_value,
+    optimise_gains,
+    simulated_objective,
+)
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+THESIS = load_problem(PROBLEMS / "thesis_table1.toml")
+
+
+@pytest.fixture(scope="module")
+def h2_displacement():
+    settings = DesignSettings(objective="h2", law="displacement")
+    plant = design_plant(THESIS, settings)
+    return plant, settings, optimise_gains(plant, settings)
+
+
+def test_nlp_optimum_matches_a_scalar_search(h2_displacement):
+    plant, settings, sol = h2_displacement
+    assert sol.success, sol.status
+    # Independent: bounded Brent search on the numpy/scipy Lyapunov objective.
+    ref = minimize_scalar(lambda k: objective_value(plant, np.array([k]), settings),
+                          bounds=(-200, -1), method="bounded", options={"xatol": 1e-10})  # fmt: skip
+    assert sol.K[0] == pytest.approx(ref.x, rel=1e-4)
+    assert sol.objective == pytest.approx(ref.fun, rel=1e-8)
+    assert sol.K[0] < 0  # eps = -K w with K < 0: the law opposes deflection (c < 0)
+
+
+def test_design_is_certified_by_an_lmi(h2_displacement):
+    plant, _, sol = h2_displacement
+    cert = certify(plant.closed_loop(sol.K))
+    assert cert.certified and cert.alpha == pytest.approx(0.5 * sol.decay_rate)
+    assert cert.min_eig_P > 0 and cert.max_eig_lmi < 0
+
+
+def test_lmi_refuses_an_unstable_loop(h2_displacement):
+    plant, _, _ = h2_displacement
+    unstable = plant.closed_loop(np.array([5.0]))  # positive feedback (the printed sign)
+    assert np.max(np.linalg.eigvals(unstable).real) > 0
+    assert not certify(unstable, alpha=0.0).certified
+    # A stable loop with a margin asked beyond its decay rate is refused too.
+    stable = plant.closed_loop(np.array([-31.0]))
+    decay = -np.max(np.linalg.eigvals(stable).real)
+    assert not certify(stable, alpha=1.05 * decay).certified
+
+
+@pytest.mark.parametrize("objective,law", [("h2", "displacement"), ("h2", "pd"), ("decay", "displacement")])
+def test_simulator_reproduces_the_optimised_objective(objective, law):
+    settings = DesignSettings(objective=objective, law=law)
+    plant = design_plant(THESIS, settings)
+    sol = optimise_gains(plant, settings)
+    assert sol.success, sol.status
+    check = simulated_objective(plant, sol)
+    assert check.relative_error < 1e-3, check
+
+
+def test_static_output_feedback_cannot_beat_lqr(h2_displacement):
+    plant, settings, sol = h2_displacement
+    lqr = lqr_baseline(plant, settings)
+    assert lqr["h2_cost"] == pytest.approx(lqr["riccati_cost"], rel=1e-8)  # Riccati and Lyapunov agree
+    assert lqr["h2_cost"] <= sol.objective
+    pd = optimise_gains(plant_pd := design_plant(THESIS, DesignSettings("h2", "pd")), DesignSettings("h2", "pd"))
+    assert pd.success and lqr["h2_cost"] <= pd.objective <= sol.objective * (1 + 1e-9)
+    del plant_pd
+
+
+def test_state_feedback_design_recovers_lqr():
+    settings = DesignSettings(objective="h2", law="state")
+    plant = design_plant(THESIS, settings)
+    sol = optimise_gains(plant, settings)
+    lqr = lqr_baseline(plant, settings)
+    assert sol.success, sol.status
+    assert sol.objective == pytest.approx(lqr["h2_cost"], rel=1e-6)
+
+
+def test_infeasible_margin_returns_a_failed_result():
+    settings = DesignSettings(objective="h2", law="displacement", alpha=1e5)
+    plant = design_plant(THESIS, settings)
+    sol = optimise_gains(plant, settings)
+    assert not sol.success and sol.status
+
+
+def test_amplitude_objective_needs_an_actuator_limit():
+    settings = DesignSettings(objective="amplitude", law="displacement")
+    with pytest.raises(ProblemError, match=r"max_strain"):
+        optimise_gains(design_plant(THESIS, settings), settings)
+
+
+def test_amplitude_design_sits_on_the_actuator_limit():
+    p = THESIS.replace(**{"constraining_layer.max_strain": 1e-3})
+    settings = DesignSettings(objective="amplitude", law="displacement")
+    plant = design_plant(p, settings)
+    sol = optimise_gains(plant, settings)
+    assert sol.success, sol.status
+    assert sol.strain_amplitude == pytest.approx(1e-3, rel=1e-6)  # the limit is active
+    check = simulated_objective(plant, sol)
+    assert check.relative_error < 1e-3, check
+
+
+@pytest.mark.parametrize("field,value,message", [
+    ("objective", "speed", "objective: must be one of"),
+    ("law", "integral", "law: must be one of"),
+    ("n_modes", 0, "n_modes: must be a whole number >= 1"),
+    ("alpha", -1.0, "alpha: must be >= 0"),
+    ("band", (5.0, 1.0), "band: must be"),
+])  # fmt: skip
+def test_settings_are_validated(field, value, message):
+    with pytest.raises(ValueError, match=message):
+        DesignSettings(**{field: value})
