@@ -200,9 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
         "LQR, the collocation bound and the thesis scheme's optimum.",
     )
     des.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
-    des.add_argument("--objective", choices=("h2", "amplitude", "peak", "decay"), default="h2",
+    des.add_argument("--objective", choices=("h2", "harmonic", "amplitude", "peak", "decay"), default="h2",
                      help="h2: ||w(L)||^2 + r ||eps||^2 after a load impulse (default); amplitude at the excitation"
-                          " frequency (needs max_strain); peak over a band; decay rate")  # fmt: skip
+                          " frequency (needs max_strain); harmonic: |w(L)|^2 + r |eps|^2 there; peak over a band; decay rate")  # fmt: skip
     des.add_argument("--law", choices=("displacement", "velocity", "slope_rate", "pd", "state"), default="displacement",
                      help="fed-back output(s): eps = -K y (default displacement: y = w(L))")  # fmt: skip
     des.add_argument("--alpha", type=float, default=0.0, metavar="A", help="required decay margin [1/s] (default 0)")

@@ -11,6 +11,8 @@ the problem's excitation input d (scaled by its amplitude) to the tip
 displacement z:
 
 * ``amplitude``: steady tip amplitude at the excitation frequency [m];
+* ``harmonic``: |w(L)|^2 + r |eps|^2 of the steady response at the excitation
+  frequency [m^2] (what an online tuner can measure per period);
 * ``h2``: ||z||_2^2 + r ||eps||_2^2 for an impulse in d (the H2 norm squared
   of [z; sqrt(r) eps]) [m^2 s];
 * ``peak``: largest |z(i omega)| over a band [m];
@@ -32,7 +34,7 @@ import numpy as np
 
 from .problem import Problem, ProblemError
 
-OBJECTIVES = ("amplitude", "h2", "peak", "decay")
+OBJECTIVES = ("amplitude", "harmonic", "h2", "peak", "decay")
 LAWS = {
     "displacement": ("tip_displacement",),
     "velocity": ("tip_velocity",),
@@ -187,6 +189,9 @@ def objective_value(plant: DesignPlant, K: np.ndarray, settings: DesignSettings)
         return abs(frequency_response(plant, K, plant.omega_d)[0])
     if settings.objective == "h2":
         return h2_cost(plant, K, _weight(plant, settings))
+    if settings.objective == "harmonic":
+        z, eps = frequency_response(plant, K, plant.omega_d)
+        return abs(z) ** 2 + _weight(plant, settings) * abs(eps) ** 2
     if settings.objective == "peak":
         return max(abs(frequency_response(plant, K, w)[0]) for w in _band_grid(plant, settings))
     return float(-np.max(np.linalg.eigvals(plant.closed_loop(K)).real))
@@ -336,7 +341,7 @@ def _solve_balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray
     if settings.objective == "decay":
         opti.subject_to(opti.bounded(0, alpha, 1.0))
         opti.subject_to(opti.bounded(-1e3, Lv, 1e3))  # bounded P: alpha stays below the boundary
-    elif plant.strain_limit is not None:
+    elif plant.strain_limit is not None and settings.objective != "harmonic":
         er, ei = _strain_response(plant, K, A, bu, bd, s)
         opti.subject_to((er**2 + ei**2) / plant.strain_limit**2 <= 1)
     opti.minimize(_nlp_objective(opti, plant, settings, K, A, bu, bd, P, alpha, s, K0))
@@ -421,6 +426,10 @@ def _nlp_objective(opti, plant, settings, K, A, bu, bd, P, alpha, s, K0):
         return ca.mtimes([ca.DM(bd).T, P, ca.DM(bd)]) / _h2_start(plant, settings, K0, A, bd)
     if settings.objective == "decay":
         return -alpha
+    if settings.objective == "harmonic":
+        zr, zi = _tip_response(plant, K, A, bu, bd, s, plant.omega_d)
+        er, ei = _strain_response(plant, K, A, bu, bd, s)
+        return (zr**2 + zi**2 + _weight(plant, settings) * (er**2 + ei**2)) / objective_value(plant, K0, settings)
     freqs = [plant.omega_d] if settings.objective == "amplitude" else _band_grid(plant, settings)
     ref = max(abs(frequency_response(plant, K0, w)[0]) for w in freqs) or 1.0
     z = [_tip_response(plant, K, A, bu, bd, s, w) for w in freqs]
@@ -603,15 +612,17 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
     obj = sol.settings.objective
     settle = 8.0 / sol.decay_rate  # the slowest kept transient down by e^-8
     fine = 2 * np.pi / (100 * _fastest_kept(plant))
-    if obj in ("amplitude", "peak"):
-        omega = plant.omega_d if obj == "amplitude" else _peak_frequency(plant, sol)
+    if obj in ("amplitude", "peak", "harmonic"):
+        omega = plant.omega_d if obj != "peak" else _peak_frequency(plant, sol)
         period = 2 * np.pi / omega
         n_periods = int(np.ceil(2 * settle / period)) + 1
         run = sim.simulate(model, laws, sim.harmonic(plant.load_input, plant.load_amplitude, omega),
                            t_end=n_periods * period, dt=period / points_per_period)  # fmt: skip
         last = run.t >= run.t[-1] - period * (1 + 1e-9)
         value = float(np.abs(run.outputs["tip_displacement"][last]).max())
-        method = f"max |w(L)| over the last of {n_periods} periods, {points_per_period} samples per period"
+        if obj == "harmonic":
+            value = value**2 + _weight(plant, sol.settings) * float(np.abs(run.input(u_name)[last]).max()) ** 2
+        method = f"max |w(L)| (and |eps|) over the last of {n_periods} periods, {points_per_period} samples per period"
     elif obj == "h2":
         run = sim.simulate(model, laws, sim.impulse(plant.load_input, plant.load_amplitude),
                            t_end=2 * settle, dt=fine)  # fmt: skip
