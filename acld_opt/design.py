@@ -564,6 +564,32 @@ def lqr_baseline(plant: DesignPlant, settings: DesignSettings) -> dict:
     }
 
 
+def lqg_baseline(plant: DesignPlant, settings: DesignSettings, sensor_noise: float = 0.01) -> dict:
+    """LQG (python-control ``lqr`` + ``lqe``) measuring only the tip displacement:
+    the dynamic output feedback bound for the h2 weights. Process noise enters as
+    the load (unit intensity); the sensor noise's standard deviation is
+    ``sensor_noise`` times the static tip response to the design load. Returns the
+    h2 cost of [w(L); sqrt(r) eps] from a load impulse (sensor noise off)."""
+    import control
+    import scipy.linalg as sla
+
+    r = _weight(plant, settings)
+    K = np.asarray(lqr_baseline(plant, settings)["K"])
+    static = abs(plant.c_z @ np.linalg.solve(-plant.A, plant.b_d))
+    L, _, _ = control.lqe(plant.A, plant.b_d[:, None], plant.c_z[None, :], np.eye(1),
+                          np.array([[(sensor_noise * static) ** 2]]))  # fmt: skip
+    L = np.asarray(L).ravel()
+    A, bu, cz = plant.A, plant.b_u, plant.c_z
+    # States [x, x_hat]: x' = A x - bu K x_hat; x_hat' = A x_hat + bu u + L (cz x - cz x_hat).
+    Acl = np.block([[A, -np.outer(bu, K)], [np.outer(L, cz), A - np.outer(bu, K) - np.outer(L, cz)]])
+    Cz = np.r_[cz, np.zeros(plant.n)]
+    Cu = np.r_[np.zeros(plant.n), K]
+    P = sla.solve_continuous_lyapunov(Acl.T, -(np.outer(Cz, Cz) + r * np.outer(Cu, Cu)))
+    b = np.r_[plant.b_d, np.zeros(plant.n)]
+    return {"K": K, "L": L, "h2_cost": float(b @ P @ b), "sensor_noise": sensor_noise,
+            "decay_rate": float(-np.max(np.linalg.eigvals(Acl).real))}  # fmt: skip
+
+
 # ---------------------------------------------------------------------------------
 # Check by the independent simulator (full-order model, numpy/scipy only)
 # ---------------------------------------------------------------------------------
@@ -696,6 +722,7 @@ class DesignReport:
     simulation: SimulationCheck | None
     full_model: dict
     lqr: dict
+    lqg: dict
     collocation_bound: float | None
     collocation_note: str
     thesis_scheme_kg_opt: float
@@ -715,6 +742,7 @@ class DesignReport:
             "simulation_relative_error": None if self.simulation is None else self.simulation.relative_error,
             "full_model_decay_rate": self.full_model.get("decay_rate"),
             "lqr_objective": self.lqr.get("h2_cost") if self.settings.objective == "h2" else None,
+            "lqg_objective": self.lqg.get("h2_cost") if self.settings.objective == "h2" else None,
             "collocation_bound": self.collocation_bound,
             "efficiency": (None if self.collocation_bound is None or not np.isfinite(s.objective)
                            else self.collocation_bound / s.objective),
@@ -743,7 +771,9 @@ class DesignReport:
             lines.append(f"  full-order model ({self.solution.settings.n_modes} design modes vs all): decay rate {fm:.4g} 1/s"
                          + ("" if fm > 0 else "  UNSTABLE: spillover"))
         if self.settings.objective == "h2":
-            lines.append(f"  LQR (full state, python-control): {self.lqr['h2_cost']:.6g}")
+            lines.append(f"  LQR (full state, python-control): {self.lqr['h2_cost']:.6g};"
+                         f" LQG (tip displacement measured, {100 * self.lqg['sensor_noise']:g}% sensor noise):"
+                         f" {self.lqg['h2_cost']:.6g}")
         if self.collocation_bound is not None:
             lines.append(f"  collocation bound: {self.collocation_bound:.6g} (efficiency {d['efficiency']:.3f}; {self.collocation_note})")
         else:
@@ -796,13 +826,13 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
         say("checking the objective with the simulator")
         sim = simulated_objective(plant, sol)
     full = full_model_check(plant, sol)
-    lqr = lqr_baseline(plant, settings)
+    lqr, lqg = lqr_baseline(plant, settings), lqg_baseline(plant, settings)
     say("collocation bound")
     bound, note = collocation_bound(plant, settings)
     say("thesis scheme optimum (reproduction)")
     kg_opt = scheme_optimum()[0]
     written = write_plots(plant, sol, plots) if plots else []
-    return DesignReport(problem.name, settings, sol, cert, sim, full, lqr, bound, note, kg_opt, LABEL, written)
+    return DesignReport(problem.name, settings, sol, cert, sim, full, lqr, lqg, bound, note, kg_opt, LABEL, written)
 
 
 def write_plots(plant: DesignPlant, sol: GainSolution, directory: str) -> list[str]:

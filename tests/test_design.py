@@ -78,6 +78,18 @@ def test_static_output_feedback_cannot_beat_lqr(h2_displacement):
     del plant_pd
 
 
+def test_lqg_lies_between_lqr_and_noisier_lqg(h2_displacement):
+    """LQG with a tip-displacement sensor: its h2 cost tends to LQR's as the sensor noise
+    vanishes and grows with it (a property of the Riccati solutions, checked numerically)."""
+    from acld_opt.design import lqg_baseline
+
+    plant, settings, _ = h2_displacement
+    lqr = lqr_baseline(plant, settings)["h2_cost"]
+    costs = [lqg_baseline(plant, settings, noise)["h2_cost"] for noise in (1e-6, 1e-2, 1.0)]
+    assert lqr <= costs[0] <= costs[1] <= costs[2]
+    assert costs[0] == pytest.approx(lqr, rel=1e-2)
+
+
 def test_state_feedback_design_recovers_lqr():
     settings = DesignSettings(objective="h2", law="state")
     plant = design_plant(THESIS, settings)
