@@ -298,7 +298,29 @@ def _solve_once(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray) ->
     bal = _balanced(plant, settings, K0)
     sol = _solve_balanced(bal, settings, K0)
     sol.outputs = plant.outputs
+    # A local solver that ends worse than a stabilising start has not found an optimum
+    # (it can stop "at an acceptable level" on a flat objective): say so.
+    start = _start_value(plant, settings, K0)
+    worse = (start is not None and np.isfinite(sol.objective)
+             and _better(settings, start, sol.objective, rtol=1e-9))  # fmt: skip
+    if sol.success and worse:
+        sol.success = False
+        sol.status = f"{sol.status}; ended worse than its start ({sol.objective:.6g} vs {start:.6g})"
     return sol
+
+
+def _start_value(plant, settings, K0):
+    if np.max(np.linalg.eigvals(plant.closed_loop(K0)).real) >= -settings.alpha:
+        return None
+    v = objective_value(plant, K0, settings)
+    return v if np.isfinite(v) else None
+
+
+def _better(settings, a: float, b: float, rtol: float) -> bool:
+    """Is a strictly better than b (decay is maximised, the rest minimised)?"""
+    if settings.objective == "decay":
+        return a > b * (1 + rtol)
+    return a < b * (1 - rtol)
 
 
 def _balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray) -> DesignPlant:
@@ -367,6 +389,9 @@ def _solution(plant, settings, Kn, ok, stats, elapsed) -> GainSolution:
     value = objective_value(plant, Kn, settings) if finite and decay > 0 else np.inf
     if ok and not (decay > 0 and np.isfinite(value)):
         ok, status = False, f"{status}; the returned gains do not stabilise the design model"
+    if ok and status != "Solve_Succeeded":
+        # IPOPT's "acceptable level" stops short of its tolerances (flat objectives): not an optimum.
+        ok = False
     strain = abs(frequency_response(plant, Kn, plant.omega_d)[1]) if finite else np.inf
     return GainSolution(Kn, value, ok, status, int(stats.get("iter_count", -1)), elapsed, decay, strain,
                         settings, plant.outputs)  # fmt: skip
