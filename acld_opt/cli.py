@@ -12,6 +12,8 @@ import json
 import sys
 from pathlib import Path
 
+from .design import LAWS as DESIGN_LAWS
+from .design import OBJECTIVES
 from .problem import ProblemError, load_problem
 
 DEFAULT_PROBLEM = Path(__file__).resolve().parent.parent / "problems" / "thesis_table1.toml"
@@ -153,6 +155,37 @@ def cmd_design(args) -> dict:
     return result
 
 
+def cmd_simulate(args) -> dict:
+    from .plump import run_damper
+
+    if args.controller != "bang-bang":
+        raise ValueError(f"--controller: only 'bang-bang' is available, got {args.controller!r}")
+    problem = load_problem(_problem_path(args.problem))
+    if problem.actuator is None:
+        raise ProblemError(f"{problem.name}: the bang-bang damper needs a bonded-film [actuator] (tip moment)")
+    rate = None if args.continuous else args.sample_rate
+    result = run_damper(problem, args.vc, mode=args.mode, sample_rate=rate)
+    out = result.to_dict()
+    if not args.json:
+        print(f"{problem.name}: {out['label']}")
+        print(f"  v = -{args.vc:g} V sgn({out['sensor']}), "
+              + (f"sampled at {rate:g} Hz" if rate else "continuous (event location)")
+              + f", mode {args.mode} ({out['frequency_hz']:.4g} Hz), alpha = {out['moment_constant_N_m_per_V']:.3g} N m/V")
+        print(f"  settling time {out['settling_time_s']:.3f} s ({out['settling_definition']})")
+        eta = out["equivalent_loss_factor"]
+        for amp, value in eta[:: max(1, len(eta) // 8)]:
+            print(f"  amplitude {amp:.4g} {out['envelope_units']}: equivalent loss factor {value:.4f}")
+    return out
+
+
+def _add_problem(parser) -> None:
+    parser.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
+
+
+def _add_json_flag(parser) -> None:
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="acld-opt",
@@ -165,12 +198,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Natural frequencies [Hz] and modal loss factors (complex core modulus) of the "
         "Ritz-Galerkin model beside the exact transfer-matrix solution.",
     )
-    modes.add_argument("problem", nargs="?", metavar="PROBLEM",
-                       help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")  # fmt: skip
+    _add_problem(modes)
     modes.add_argument("--n-modes", type=_positive_int, default=None, metavar="N",
                        help="Ritz functions per field (default: the problem's, else converged to 1e-4)")  # fmt: skip
     modes.add_argument("--count", type=_positive_int, default=5, metavar="K", help="modes to list (default 5)")
-    modes.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    _add_json_flag(modes)
     modes.set_defaults(run=cmd_modes)
 
     stab = sub.add_parser(
@@ -180,7 +212,7 @@ def build_parser() -> argparse.ArgumentParser:
         "on the continuous-time model with the Kelvin-Voigt core. --sign printed is the thesis's eq 32 "
         "as printed (eps = -K w); opposing is the sign that opposes deflection.",
     )
-    stab.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
+    _add_problem(stab)
     stab.add_argument("--law", choices=("displacement", "velocity", "pd"), default="displacement",
                       help="fed-back output: w(L), w_t(L) or w(L) + tau w_t(L)")  # fmt: skip
     stab.add_argument("--sign", choices=("opposing", "printed"), default="opposing", help="feedback sign")
@@ -189,7 +221,7 @@ def build_parser() -> argparse.ArgumentParser:
     stab.add_argument("--tau", type=_positive_float, default=None, metavar="S",
                       help="PD rate weight [s] (default 1/omega_1)")  # fmt: skip
     stab.add_argument("--n-modes", type=_positive_int, default=None, metavar="N", help="Ritz functions per field")
-    stab.add_argument("--json", action="store_true", help="print JSON instead of text")
+    _add_json_flag(stab)
     stab.set_defaults(run=cmd_stability)
 
     des = sub.add_parser(
@@ -199,11 +231,11 @@ def build_parser() -> argparse.ArgumentParser:
         "IPOPT), certify them by an LMI (cvxpy), check the objective with the simulator, and compare with "
         "LQR, the collocation bound and the thesis scheme's optimum.",
     )
-    des.add_argument("problem", nargs="?", metavar="PROBLEM", help=f"problem TOML file (default: {DEFAULT_PROBLEM.name})")
-    des.add_argument("--objective", choices=("h2", "harmonic", "amplitude", "peak", "decay"), default="h2",
+    _add_problem(des)
+    des.add_argument("--objective", choices=OBJECTIVES, default="h2",
                      help="h2: ||w(L)||^2 + r ||eps||^2 after a load impulse (default); amplitude at the excitation"
                           " frequency (needs max_strain); harmonic: |w(L)|^2 + r |eps|^2 there; peak over a band; decay rate")  # fmt: skip
-    des.add_argument("--law", choices=("displacement", "velocity", "slope_rate", "pd", "state"), default="displacement",
+    des.add_argument("--law", choices=tuple(DESIGN_LAWS), default="displacement",
                      help="fed-back output(s): eps = -K y (default displacement: y = w(L))")  # fmt: skip
     des.add_argument("--alpha", type=float, default=0.0, metavar="A", help="required decay margin [1/s] (default 0)")
     des.add_argument("--design-modes", type=_positive_int, default=4, metavar="N",
@@ -221,8 +253,25 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rep.add_argument("table", choices=("thesis-table2",), help="which table")
     rep.add_argument("--problem", default=None, metavar="PROBLEM", help=f"problem file (default: {DEFAULT_PROBLEM.name})")
-    rep.add_argument("--json", action="store_true", help="print JSON instead of text")
+    _add_json_flag(rep)
     rep.set_defaults(run=cmd_reproduce)
+
+    simu = sub.add_parser(
+        "simulate",
+        help="simulate a nonlinear damper (Plump's Lyapunov bang-bang law) in free decay",
+        description="Free decay of a beam with a bonded-film actuator under v = -Vc sgn(w_xt(L)) "
+        "(Plump's Lyapunov damper), sampled at 1 kHz as in the experiment or continuous; prints the "
+        "settling time, the decay envelope and the equivalent loss factor against amplitude.",
+    )
+    _add_problem(simu)
+    simu.add_argument("--controller", default="bang-bang", choices=("bang-bang",), help="the control law")
+    simu.add_argument("--vc", type=float, required=True, metavar="V", help="control amplitude Vc [V]")
+    simu.add_argument("--mode", type=_positive_int, default=1, metavar="N", help="mode released (default 1)")
+    simu.add_argument("--sample-rate", type=_positive_float, default=1000.0, metavar="HZ",
+                      help="controller rate with a zero-order hold [Hz] (default 1000, as in the experiment)")  # fmt: skip
+    simu.add_argument("--continuous", action="store_true", help="continuous law with event location instead")
+    _add_json_flag(simu)
+    simu.set_defaults(run=cmd_simulate)
     return parser
 
 

@@ -55,11 +55,21 @@ def test_design_writes_json_and_refuses_to_overwrite(tmp_path):
     assert json.loads(target.read_text()) == out  # untouched
 
 
+def test_simulate_bang_bang_json():
+    out = json.loads(run("simulate", str(ROOT / "problems" / "plump_steel.toml"), "--controller", "bang-bang",
+                         "--vc", "500", "--json").stdout)  # fmt: skip
+    assert set(out) >= {"settling_time_s", "envelope", "equivalent_loss_factor"}
+    assert 7.2 <= out["settling_time_s"] <= 8.8  # the seed: 8 s (docs/plump.md)
+    t, amp = zip(*out["envelope"])
+    assert all(b < a for a, b in zip(amp, amp[1:]))  # the envelope decays
+
+
 @pytest.mark.parametrize("args,message", [
     (("modes", "missing.toml"), "no such problem file"),
     (("modes", PROBLEM, "--n-modes", "0"), "must be >= 1"),
     (("stability", PROBLEM, "--gain-max", "-1"), "must be a finite number > 0"),
     (("design", PROBLEM, "--objective", "amplitude", "--quiet"), "max_strain"),
+    (("simulate", PROBLEM, "--vc", "100"), "bonded-film [actuator]"),
 ])  # fmt: skip
 def test_errors_are_one_line_and_non_zero(args, message):
     proc = run(*args, check=False)
@@ -69,5 +79,5 @@ def test_errors_are_one_line_and_non_zero(args, message):
 
 
 def test_every_command_has_help():
-    for cmd in ("modes", "stability", "reproduce", "design"):
+    for cmd in ("modes", "stability", "reproduce", "design", "simulate"):
         assert "usage:" in run(cmd, "--help").stdout

@@ -1,0 +1,292 @@
+"""The second seed (Plump): Lyapunov bang-bang damper and the PVF2 constrained layer.
+
+References: the seed's printed figures (targets, with the tolerance stated at
+each), closed forms (linear modal decay, Coulomb friction, the pinned-pinned
+sandwich beam for RKU), the exact transfer-matrix solution and the Ritz model.
+See docs/plump.md for every number against the seed's.
+"""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from acld_opt import ProblemError, load_problem
+from acld_opt import plump as P
+from acld_opt import simulate as S
+from acld_opt.exact import natural_frequencies, static_response
+from acld_opt.modal import modal_analysis
+from acld_opt.model import build_model
+
+PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
+STEEL, ALU = PROBLEMS / "plump_steel.toml", PROBLEMS / "plump_aluminium.toml"
+CLD_PVF2, CLD_STEEL = PROBLEMS / "plump_cld_pvf2.toml", PROBLEMS / "plump_cld_steel.toml"
+
+
+@pytest.fixture(scope="module")
+def steel():
+    return P.damper_plant(STEEL)
+
+
+@pytest.fixture(scope="module")
+def steel_runs():
+    """Free decays from 2 cm, sampled at 1 kHz as in the experiment (about 2 s in all)."""
+    return {vc: P.run_damper(STEEL, vc) for vc in (100.0, 200.0, 500.0)}
+
+
+# ---------------------------------------------------------------------------
+# 1. Moment constant
+# ---------------------------------------------------------------------------
+def test_moment_constants_measured_and_derived():
+    cases = ((STEEL, 2.14e-7, 0.381e-3, 0.0127, 1.896), (ALU, 2.11e-5, 3.18e-3, 0.152, 1.970))
+    for path, measured, hb, b, ratio in cases:
+        mc = P.moment_constants(path)
+        assert mc.measured == measured
+        assert mc.derived == pytest.approx(2.0e9 * 22e-12 * b * (hb + 23e-6) / 2, rel=1e-12)
+        assert mc.ratio == pytest.approx(ratio, abs=1e-3)  # both films measured about twice the derived value
+    with pytest.raises(ProblemError, match="actuator"):
+        P.moment_constants(CLD_PVF2)
+
+
+# ---------------------------------------------------------------------------
+# 2. Plant and passive modal damping
+# ---------------------------------------------------------------------------
+def test_steel_first_mode_about_6_hz(steel):
+    _, modes, _ = steel
+    assert modes.frequencies_hz[0] == pytest.approx(6.09, abs=0.01)  # seed footnote 2: "approximately 6 Hz"
+    exact = natural_frequencies(load_problem(STEEL), 3, loss=False).frequencies_hz
+    assert np.allclose(modes.frequencies_hz[:2], exact[:2], rtol=1e-5)
+
+
+def test_modal_damping_gives_each_mode_its_loss_factor():
+    plant, modes, _ = P.damper_plant(ALU)
+    lam = np.linalg.eigvals(plant.A)
+    lam = lam[lam.imag > 0]
+    lam = lam[np.argsort(np.abs(lam))]
+    zeta = -lam.real / np.abs(lam)
+    # Table 3.4 (mode 1 from the abstract), the sixth Ritz mode takes the last value
+    expected = np.array([0.0019, 0.0048, 0.0037, 0.0079, 0.0075, 0.0075]) / 2
+    assert np.allclose(zeta, expected, rtol=1e-9)
+    assert np.allclose(np.abs(lam), modes.omega, rtol=1e-12)
+
+
+def test_passive_decay_longer_than_two_minutes(steel):
+    """Closed form exp(-eta omega t / 2), checked against a simulated 5 s decay."""
+    plant, modes, _ = steel
+    r0 = P.run_damper(STEEL, 0.0)
+    assert r0.method == "closed-form"
+    assert r0.settling_time == pytest.approx(math.log(100) / (0.001 * modes.omega[0]), rel=1e-12)
+    assert r0.settling_time > 120.0  # 120.3 s: "over 2 minutes", by 0.3 s with the 1% definition
+    sim = S.simulate(plant, (), S.mode_shape(plant, modes.shapes[:, 0], 0.02), t_end=5.0, dt=1e-3)
+    et, ea = P.decay_envelope(sim.t, sim.outputs["tip_displacement"])
+    ref = np.interp(et, r0.envelope_t, r0.envelope)
+    assert np.max(np.abs(ea / ref - 1)) < 1e-5
+    la, lf = P.equivalent_loss_factor(et, ea, modes.frequencies_hz[0])
+    assert np.allclose(lf, 0.002, rtol=1e-3)
+
+
+# ---------------------------------------------------------------------------
+# 3. The Lyapunov damper against the seed
+# ---------------------------------------------------------------------------
+def test_500V_settling_close_to_8_s(steel_runs):
+    r = steel_runs[500.0]
+    assert r.status == "completed" and r.method == "sampled"
+    # 7.58 s against the seed's 8 s (read off an oscilloscope trace): within 10%,
+    # the spread that the seed's own passive loss factor (0.002 small / 0.003 large amplitude) gives
+    assert abs(r.settling_time / 8.0 - 1) < 0.10
+    assert r.settling_time == pytest.approx(7.58, abs=0.02)
+    assert r.extra["residual_amplitude"] < 0.1 * 0.01 * 0.02  # settled for good, not a limit cycle
+
+
+def test_equivalent_loss_factor_at_half_mm(steel_runs):
+    eta = {vc: r.loss_factor_at(5e-4) for vc, r in steel_runs.items()}
+    assert abs(eta[100.0] / 0.046 - 1) < 0.10  # 0.0489: Coulomb drop 2 alpha Vc phi' phi / omega^2 per half cycle
+    # the active part scales with Vc (a friction-like damper): 200 V doubles it
+    assert (eta[200.0] - 0.002) / (eta[100.0] - 0.002) == pytest.approx(2.0, rel=0.02)
+    # 500 V: the seed's 0.375 is missed (docs/plump.md): the local derivative gives 0.25, the
+    # one-cycle log decrement 0.43; the amplitude falls by 73% in that cycle
+    assert 0.23 < eta[500.0] < 0.27
+    assert 0.40 < steel_runs[500.0].one_cycle_loss_factor_at(5e-4) < 0.45
+    for vc in (100.0, 200.0):  # where the amplitude falls little per cycle the two readings agree
+        assert steel_runs[vc].one_cycle_loss_factor_at(5e-4) == pytest.approx(eta[vc], rel=0.2)
+
+
+def test_half_cycle_algorithm_within_5_percent(steel, steel_runs):
+    _, modes, alpha = steel
+    for vc in (100.0, 500.0):
+        r = steel_runs[vc]
+        hc = P.half_cycle_envelope(modes.omega[0], modes.tip_displacement[0], modes.tip_slope[0], alpha, vc,
+                                   0.02, 0.002)  # fmt: skip
+        ref = np.interp(r.envelope_t, hc.times, hc.amplitudes)
+        big = r.envelope > 0.05 * 0.02
+        assert np.max(np.abs(ref[big] / r.envelope[big] - 1)) < 0.05  # the issue's bar; we get 0.4%
+        assert np.max(np.abs(ref - r.envelope)) < 0.002 * 0.02
+        assert hc.settling_time == pytest.approx(r.settling_time, rel=0.01)
+
+
+def test_half_cycle_closed_forms():
+    # no passive loss: the linear decay a_{k+1} = a_k - c, stuck inside the band c/2
+    hc = P.half_cycle_envelope(10.0, 1.0, 2.0, 1e-3, 100.0, 0.05)
+    c = 2 * 1e-3 * 100.0 * 2.0 / 100.0
+    assert hc.drop == pytest.approx(c)
+    assert np.allclose(np.diff(hc.amplitudes[:-1]), -c)
+    assert hc.amplitudes[-1] <= c / 2
+    # no active damper: the linear modal decay, peaks half a damped period apart
+    hp = P.half_cycle_envelope(10.0, 1.0, 2.0, 1e-3, 0.0, 0.05, 0.01)
+    zeta = 0.005
+    assert np.allclose(hp.amplitudes, 0.05 * np.exp(-10.0 * zeta * hp.times), rtol=1e-12)
+    assert hp.half_period == pytest.approx(math.pi / (10.0 * math.sqrt(1 - zeta**2)))
+
+
+def test_continuous_law_matches_sampled():
+    """Event location against the 1 kHz zero-order hold (3-function model, first 3 s)."""
+    rc = P.run_damper(STEEL, 500.0, sample_rate=None, t_end=3.0, n_modes=3)
+    rs = P.run_damper(STEEL, 500.0, t_end=3.0, n_modes=3)
+    assert rc.method == "exact" and rc.status == "completed"
+    ref = np.interp(rc.envelope_t, rs.envelope_t, rs.envelope)
+    assert np.max(np.abs(rc.envelope - ref)) < 1e-3 * 0.02
+
+
+# ---------------------------------------------------------------------------
+# Aluminium beam: first mode (half-cycle) and modes 2, 3 (section 3.5)
+# ---------------------------------------------------------------------------
+def test_aluminium_first_mode_against_seed():
+    plant, modes, alpha = P.damper_plant(ALU)
+    assert P.passive_settling_time(modes.omega[0], 0.0019) > 409.0  # "over 409 seconds"
+    hc = P.half_cycle_envelope(modes.omega[0], modes.tip_displacement[0], modes.tip_slope[0], alpha, 400.0, 0.167,
+                               0.0019)  # fmt: skip
+    # 182 s against the seed's 126 s: missed (docs/plump.md; 126 s needs alpha x 1.7)
+    assert 175.0 < hc.settling_time < 190.0
+    la, lf = P.equivalent_loss_factor(hc.times, hc.amplitudes, modes.frequencies_hz[0])
+    eta400 = P._interp_in_amplitude(0.017, la, lf)
+    assert 0.015 < eta400 < 0.019  # seed 0.080: a factor 5 apart, not reconcilable with the 126 s
+
+
+@pytest.mark.parametrize("mode, acc, eta", [(2, 56.5, 0.0048), (3, 127.0, 0.0037)])
+def test_aluminium_higher_modes(mode, acc, eta):
+    r = P.run_damper(ALU, 400.0, mode=mode)
+    plant, modes, alpha = P.damper_plant(ALU)
+    k = mode - 1
+    theta0 = acc / modes.omega[k] ** 2
+    assert r.output == "tip_slope" and r.sensor == "tip_slope_rate"
+    assert r.initial_amplitude == pytest.approx(theta0, rel=1e-12)
+    # the initial state has that peak tip angular acceleration: omega^2 theta in a pure mode
+    x0 = S.mode_shape(plant, modes.shapes[:, k], theta0, "tip_slope").x0
+    acc0 = (plant.output("tip_slope_rate")[0][0] @ (plant.A @ x0))
+    assert abs(acc0) == pytest.approx(acc, rel=eta)  # equal up to the modal damping's share
+    passive = P.passive_settling_time(modes.omega[k], eta)
+    assert r.settling_time < 0.25 * passive
+    assert r.settling_time == pytest.approx(r.extra["half_cycle_settling_time_s"], rel=0.02)
+    if mode == 3:  # tip velocity would be positive feedback here: phi(L) and phi'(L) differ in sign
+        assert modes.tip_displacement[k] * modes.tip_slope[k] < 0
+
+
+# ---------------------------------------------------------------------------
+# The command's entry point
+# ---------------------------------------------------------------------------
+def test_run_damper_to_dict(steel_runs):
+    d = steel_runs[500.0].to_dict()
+    text = json.dumps(d)
+    assert "NaN" not in text
+    for key in ("settling_time_s", "envelope", "equivalent_loss_factor", "label"):
+        assert key in d
+    assert d["envelope"][0][1] == pytest.approx(0.02, rel=1e-3)
+    assert all(len(row) == 2 for row in d["equivalent_loss_factor"])
+    assert "sec. 3.3" in d["label"] and "1000 Hz" in d["label"]
+    with pytest.raises(ProblemError, match="bare beam"):
+        P.run_damper(CLD_PVF2, 100.0)
+    with pytest.raises(ProblemError, match="initial condition"):
+        P.run_damper(STEEL, 100.0, mode=2)
+
+
+# ---------------------------------------------------------------------------
+# 6. Passive constrained layer
+# ---------------------------------------------------------------------------
+def test_plump_formula_tables_4_1_and_4_2():
+    eta1, phi1 = P.plump_loss_factor(CLD_PVF2)
+    eta2, _ = P.plump_loss_factor(CLD_STEEL)
+    assert abs(eta1 / 0.098 - 1) < 0.02  # 0.0991 at the exact 6.09 Hz; 0.0984 at the seed's "6 Hz"
+    assert abs(eta2 / 0.087 - 1) < 0.01  # corrected h2 = 5.95e-5 m
+    assert P.plump_loss_factor(CLD_PVF2, 6.0)[0] == pytest.approx(0.098, abs=5e-4)
+    assert P.plump_loss_factor(CLD_STEEL, 6.0)[0] == pytest.approx(0.087, abs=5e-4)
+    printed = load_problem(CLD_STEEL).replace(**{"core.thickness": 5.95e-6})
+    assert P.plump_loss_factor(printed)[0] < 0.02  # the printed 5.95e-6 m is the typo
+
+
+def test_rku_is_exact_for_a_sinusoidal_mode():
+    """Pinned-pinned, layer ends free, no tip body: the first mode is sin(pi x / L), for which
+    RKU is exact; the Ritz model and the exact solution must agree with it."""
+    p = load_problem(CLD_PVF2).replace(**{"beam.supports": "pinned-pinned", "beam.tip_mass": 0.0,
+                                          "beam.tip_rotary_inertia": 0.0, "constraining_layer.root": "free",
+                                          "constraining_layer.tip": "free"})  # fmt: skip
+    b = p.base
+    p2 = (math.pi / p.beam.length) ** 2  # wavenumber^2 of the mode
+    f = p2 / math.sqrt(b.density * b.thickness / (b.youngs_modulus * b.thickness**3 / 12)) / (2 * math.pi)
+    rku = P.rku_loss_factor(p, f)
+    assert natural_frequencies(p, 1).loss_factors[0] == pytest.approx(rku.loss_factor, rel=1e-7)
+    assert modal_analysis(build_model(p, 12), 1).loss_factors[0] == pytest.approx(rku.loss_factor, rel=1e-7)
+    # and eq 4.35 is RKU with Y dropped from the denominator: equal as Y -> 0
+    soft = load_problem(CLD_PVF2).replace(**{"constraining_layer.youngs_modulus": 2e6})
+    assert P.plump_loss_factor(soft)[0] == pytest.approx(P.rku_loss_factor(soft).loss_factor, rel=1e-3)
+
+
+def test_cld_comparison_end_conditions():
+    for path, seed in ((CLD_PVF2, 0.098), (CLD_STEEL, 0.087)):
+        c = P.cld_comparison(path)
+        assert c.seed == seed
+        for row in c.rows:
+            assert row.model_loss_factor == pytest.approx(row.exact_loss_factor, rel=1e-7)
+        ours = c.row("free", "tied")  # Plump's configuration: free at the root, tied to the tip mass
+        assert ours.exact_loss_factor < c.rku.loss_factor < c.plump
+    c = P.cld_comparison(CLD_PVF2)
+    assert c.row("free", "tied").exact_loss_factor == pytest.approx(0.0457, abs=1e-4)
+    assert c.rku.loss_factor == pytest.approx(0.0708, abs=1e-4)
+
+
+# ---------------------------------------------------------------------------
+# 7. Active stresses
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("path", [CLD_PVF2, CLD_STEEL])
+@pytest.mark.parametrize("loss", [False, True])
+def test_active_stresses_against_held_model(path, loss):
+    p = load_problem(path)
+    x = np.linspace(0.0, p.beam.length, 13)
+    eps = 1e-4
+    sigma, tau = P.active_axial_stress(p, x, strain=eps, loss=loss), P.active_shear_stress(p, x, strain=eps, loss=loss)
+    s_m, t_m = P.held_beam_stresses(p, x, strain=eps, loss=loss)
+    assert np.max(np.abs(s_m - sigma)) < 1e-8 * np.max(np.abs(sigma))
+    assert np.max(np.abs(t_m - tau)) < 1e-8 * np.max(np.abs(tau))
+    assert sigma[0] == 0 and abs(tau[-1]) < 1e-12 * np.max(np.abs(tau))  # eqs 4.32, 4.33
+    assert P.active_tip_stress(p, strain=eps, loss=loss) == pytest.approx(sigma[-1], rel=1e-12)  # eq 4.51
+    # the nondimensional form sigma = V A [...] of eq 4.38
+    ap = P.active_parameters(p, loss)
+    D3 = p.base.youngs_modulus * p.base.thickness**3 / 12
+    nd = sigma * p.beam.length * p.constraining_layer.thickness * ap.beta / D3
+    X, r = x / p.beam.length, np.sqrt(ap.G)
+    assert np.allclose(nd, eps * ap.A * (np.cosh(r * X) - 1 - np.tanh(r) * np.sinh(r * X)), rtol=1e-12, atol=0)
+
+
+def test_complex_sqrt_matters_and_beam_bending_does():
+    p = load_problem(CLD_PVF2)
+    ap = P.active_parameters(p)
+    L, eps = p.beam.length, 1e-4
+    # sqrt(|G|) as printed: wrong with a lossy core (eta2 = 1.2)
+    r = math.sqrt(abs(ap.G))
+    printed = ap.K_eff * eps * (1 / math.cosh(r) - 1) / p.constraining_layer.thickness
+    assert abs(printed / P.active_tip_stress(p, strain=eps) - 1) > 0.1
+    # with the beam free to bend (exact static solution) the layer stress is not the active part alone
+    free = static_response(p, strain=eps, x=[L])
+    s_free = p.constraining_layer.youngs_modulus * (free.u1_x[0] - eps)
+    assert s_free / P.active_tip_stress(p, strain=eps, loss=False).real == pytest.approx(0.789, abs=0.002)
+
+
+def test_active_tip_moment_rigid_core_limit():
+    """Stiff, lossless core: the boundary moment tends to Bailey's bonded-film moment -b beta K_eff eps."""
+    p = load_problem(CLD_PVF2).replace(**{"core.shear_modulus": 1e12, "core.loss_factor": 0.0})
+    ap = P.active_parameters(p)
+    m = P.active_tip_moment(p, voltage=100.0)
+    assert m.real == pytest.approx(-p.beam.width * ap.beta * ap.K_eff * 100.0 * ap.strain_per_volt, rel=1e-9)
+    with pytest.raises(ProblemError, match="free at the root"):
+        P.active_axial_stress(p.replace(**{"constraining_layer.root": "clamped"}), [0.0], strain=1e-4)
