@@ -32,13 +32,19 @@ at the interval boundaries:
 
 * ``input="polynomial"`` (default): u on interval k is the degree d - 1
   Lagrange polynomial through its values at the collocation points, which are
-  the decision variables. The cost then converges at the collocation order, so
-  the optimum is a tight bound; |u| <= u_max is imposed at the collocation
-  points only (the interpolant may overshoot slightly between them).
+  the decision variables. The cost converges fast: with Legendre points it
+  reaches round-off within a few refinements, with Radau points it converges
+  from below at order 2 d - 1 (their numerical damping of the fast modes makes
+  the discrete problem a little cheaper). |u| <= u_max is imposed at the
+  collocation points only (the interpolant may overshoot slightly between).
 * ``input="constant"``: one value per interval (zero-order hold), the simplest
-  to replay on a bench or in the simulator; the cost converges at O(h^2)
-  towards the continuous optimum (from above), because a held input cannot
-  follow the optimal one.
+  to replay on a bench or in the simulator; the cost converges at O(h^2) from
+  above, because a held input cannot follow the optimal one.
+
+The cost is insensitive to the fast modes, the trajectory is not: an optimal
+input excites every kept mode, and the states match an exact replay of the
+input only once h resolves the highest mode the input drives (omega h below
+about 1). Check the trajectory, not just the cost, when it matters.
 
 Two routes to the same discrete optimum:
 
@@ -46,12 +52,14 @@ Two routes to the same discrete optimum:
   ``qpoases``): the plant is linear, so each interval's collocation
   equations are solved in closed form for the collocation states, leaving a
   banded stage-wise QP in (x_k, u_k), x_{k+1} = Phi x_k + Gamma u_k + c_k,
-  which HPIPM solves by a Riccati recursion in O(N). The collocation states
-  are recovered from the same equations afterwards.
+  which HPIPM solves by a Riccati recursion in O(N) (runs of intervals are
+  grouped into at most 40 HPIPM stages, see :class:`_Condensed`). The
+  collocation states are recovered from the same equations afterwards.
 * ``full`` (NLP solvers: ``ipopt``, ``fatrop``): every collocation state is a
-  decision variable, the equations are constraints, built in SX (no MX
-  virtual machine) in stage order [x_k, u_k, X_k] so that fatrop can detect
-  the optimal-control structure.
+  decision variable and the collocation equations are constraints, in stage
+  order [x_k, u_k, X_k] so that fatrop can detect the optimal-control
+  structure. One interval is an SX function (expanded, no MX virtual machine
+  inside), mapped over the grid, so its derivatives are formed once.
 
 Every decision variable is scaled (states by a reference energy norm, the
 input by the bound or a plant-based reference) and the cost by a reference
@@ -61,6 +69,7 @@ value, so the solver sees numbers of order one.
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from dataclasses import dataclass, field
 
@@ -79,16 +88,19 @@ MAX_DEGREE = 9
 # Tolerances of the scaled problem (its variables and cost are of order one). HPIPM boxes every
 # variable; its default stand-in for an infinite bound (1e8) stalls the interior point, 1e5 does not.
 _INF_HPIPM = 1e5
+_HPIPM_MAX_STAGES = 40  # see _Condensed: CasADi's HPIPM set-up time grows as stages^2
 _QP_DEFAULTS = {
     "hpipm": {"inf": _INF_HPIPM, "hpipm": {"mode": "robust", "iter_max": 100, "res_g_max": 1e-10, "res_b_max": 1e-10,
                         "res_d_max": 1e-10, "res_m_max": 1e-10}},  # fmt: skip
     "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000, "polishing": True}},
     "qpoases": {"printLevel": "none", "sparse": True},
 }
+# IPOPT: the problem is a QP (constant derivatives). MUMPS's automatic ordering picks AMF for the
+# stage-ordered KKT system; METIS fills in less: measured 3x faster (200 intervals, 22 states).
 _NLP_DEFAULTS = {
     "ipopt": {"ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-10, "ipopt.max_iter": 200,
               "ipopt.hessian_constant": "yes", "ipopt.jac_c_constant": "yes", "ipopt.jac_d_constant": "yes",
-              "ipopt.mu_strategy": "adaptive"},  # fmt: skip
+              "ipopt.mu_strategy": "adaptive", "ipopt.mumps_pivot_order": 5},  # fmt: skip
     "fatrop": {"structure_detection": "auto", "fatrop": {"print_level": 0, "tol": 1e-10, "max_iter": 200}},
 }
 _HPIPM_STATUS = {0: "SUCCESS", 1: "MAX_ITER", 2: "MIN_STEP", 3: "NAN_SOL", 4: "INCONS_EQ"}
@@ -121,8 +133,11 @@ class CollocationSettings:
     input : {"polynomial", "constant"}
         Input parametrisation on each interval (module docstring).
     solver : {"qp", "hpipm", "osqp", "qpoases", "ipopt", "fatrop"}
-        "qp" is hpipm. QP solvers take the condensed transcription, NLP solvers
-        the full one.
+        "qp" is hpipm (fast: a Riccati-based interior point on the condensed
+        stage QP, milliseconds for 200 intervals of a 22-state model). QP solvers
+        take the condensed transcription, NLP solvers the full one; the full
+        route is general but slower (IPOPT's sparse factorisations of the large
+        KKT system; CasADi's fatrop set-up time grows as intervals^2).
     solver_options : dict
         Passed to the CasADi solver, merged over this module's defaults (e.g.
         ``{"hpipm": {"iter_max": 50}}`` or ``{"ipopt.max_iter": 50}``).
@@ -144,7 +159,7 @@ class CollocationSettings:
             raise ValueError(f"scheme: must be one of {SCHEMES}, got {self.scheme!r}")
         _check_int("degree", self.degree, 1, MAX_DEGREE)
         _check_int("intervals", self.intervals, 1, None)
-        if not (isinstance(self.r, (int, float)) and math.isfinite(self.r) and self.r >= 0):
+        if not (_is_real(self.r) and math.isfinite(self.r) and self.r >= 0):
             raise ValueError(f"r: must be a finite number >= 0 (input weight), got {self.r!r}")
         if self.u_max is not None:
             _check_positive("u_max", self.u_max, "input units")
@@ -173,13 +188,17 @@ class CollocationSettings:
         return self.horizon / self.intervals
 
 
+def _is_real(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, bool)
+
+
 def _check_positive(name, value, unit):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
+    if not (_is_real(value) and math.isfinite(value) and value > 0):
         raise ValueError(f"{name}: must be a finite number > 0 ({unit}), got {value!r}")
 
 
 def _check_int(name, value, lo, hi):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         raise ValueError(f"{name}: must be a whole number, got {value!r}")
     if value < lo or (hi is not None and value > hi):
         span = f">= {lo}" if hi is None else f"in {lo}..{hi}"
@@ -392,6 +411,8 @@ class CollocationGrid:
     weights : ndarray, (d,)
         Quadrature on the collocation points: integral over the unit interval
         of f ~ sum_j weights[j] f(tau_j).
+    step : float
+        h, the interval length [s].
     """
 
     tau: np.ndarray
@@ -459,6 +480,7 @@ class CollocationSolution:
         The solver's own status.
     success : bool
     iterations : int
+        Solver iterations (-1 where the solver does not report them, e.g. osqp).
     solve_time, build_time : float
         Wall time of the solver call and of the transcription + solver set-up [s].
     solver, transcription : str
@@ -536,8 +558,8 @@ def efficiency(feedback_cost: float, collocation_cost) -> float:
 
     The collocation optimum is a lower bound on the cost of every feedback
     design on the same task (same plant, x0, load, horizon and weight r), up to
-    its discretisation error (from above for ``input="constant"``), so the
-    ratio lies in (0, 1].
+    its discretisation error (from above for ``input="constant"``, from below
+    with Radau points), so the ratio lies in (0, 1].
 
     Parameters
     ----------
@@ -620,118 +642,177 @@ class _Scaling:
 
 
 class _Condensed:
-    """Stage-wise QP in z = [u_0, x_1, u_1, ..., x_{N-1}, u_{N-1}, x_N] (scaled), x_0 eliminated:
+    """Stage-wise QP of the condensed transcription, in scaled variables, x_0 eliminated.
 
-        min 1/2 z' H z + g' z   s.t.  x_{k+1} = Phi x_k + Gamma u_k + c_k,  |u| <= u_max.
+    Each interval is x_{k+1} = Phi x_k + Gamma u_k + c_k with a cost quadratic in
+    (x_k, u_k). For HPIPM, runs of consecutive intervals are grouped into blocks
+    (partial condensing: a block's inner states are eliminated and its inputs
+    stacked), because CasADi's HPIPM set-up time grows as the square of the
+    number of stages; the Riccati recursion is unchanged in kind. Variables
 
-    This is HPIPM's layout (nx = [0, n, ..., n], nu = [nu, ..., nu, 0]).
+        z = [U_0, x_1, U_1, ..., x_{B-1}, U_{B-1}, x_B],
+
+    x_b the state at the start of block b, U_b its inputs: HPIPM's layout with
+    nx = [0, n, ..., n], nu = [len(U_0), ..., len(U_{B-1}), 0].
     """
 
     def __init__(self, prob, grid, s: CollocationSettings):
         self.prob, self.grid, self.s = prob, grid, s
         self.iv = _Interval(prob, grid, s.input).condense(prob)
         self.sc = _Scaling.of(prob, s)
-        self.loads = prob.load(grid.t_collocation)  # (N, d)
+        self.loads = prob.load(grid.t_collocation)
+        N = grid.intervals
+        per = math.ceil(N / _HPIPM_MAX_STAGES) if s.solver_name == "hpipm" else 1
+        self.blocks = [(k, min(per, N - k)) for k in range(0, N, per)]  # (first interval, length)
+        self._interval_maps()
         self._assemble()
 
-    # -- layout -----------------------------------------------------------------
-    def _offsets(self):
-        n, nu, N = self.iv.n, self.iv.nu, self.grid.intervals
-        ox = nu + np.arange(N) * (n + nu)  # x_{k+1}
-        ou = np.r_[0, ox[:-1] + n]  # u_k
-        return ou, ox, nu + N * n + (N - 1) * nu
-
-    def _stage_cost(self):
-        """Scaled stage Hessian blocks and the linear terms from the load."""
+    # -- one interval, scaled -----------------------------------------------------
+    def _interval_maps(self):
         iv, sc, r = self.iv, self.sc, self.s.r
+        self.Phi = iv.Phi
+        self.Gam = iv.Gam * sc.su / sc.sx
+        self.c = self.loads @ iv.Gd.T / sc.sx  # (N, n)
         Wu = iv.E.T @ iv.W @ iv.E
-        Q = 2 * iv.Yx.T @ iv.W @ iv.Yx * sc.sx**2 / sc.Jref
-        S = 2 * iv.Yu.T @ iv.W @ iv.Yx * sc.sx * sc.su / sc.Jref
-        R = 2 * (iv.Yu.T @ iv.W @ iv.Yu + r * Wu) * sc.su**2 / sc.Jref
-        qx = 2 * (self.loads @ (iv.Yd.T @ iv.W @ iv.Yx)) * sc.sx / sc.Jref  # (N, n)
-        qu = 2 * (self.loads @ (iv.Yd.T @ iv.W @ iv.Yu)) * sc.su / sc.Jref  # (N, nu)
-        return Q, S, R, qx, qu
+        # 1/2 x'Qx + u'Sx + 1/2 u'Ru + qx'x + qu'u: the quadrature of (y^2 + r u^2) / Jref.
+        self.Q = 2 * iv.Yx.T @ iv.W @ iv.Yx * sc.sx**2 / sc.Jref
+        self.S = 2 * iv.Yu.T @ iv.W @ iv.Yx * sc.sx * sc.su / sc.Jref
+        self.R = 2 * (iv.Yu.T @ iv.W @ iv.Yu + r * Wu) * sc.su**2 / sc.Jref
+        self.qx = 2 * (self.loads @ (iv.Yd.T @ iv.W @ iv.Yx)) * sc.sx / sc.Jref  # (N, n)
+        self.qu = 2 * (self.loads @ (iv.Yd.T @ iv.W @ iv.Yu)) * sc.su / sc.Jref  # (N, nu)
 
+    # -- one block of L intervals -------------------------------------------------
+    def _block_maps(self, L):
+        """x_i = Sx[i] x_0 + Su[i] U + e_i (i = 0..L) and the block's Hessian blocks."""
+        n, nu = self.iv.n, self.iv.nu
+        Sx, Su = [np.eye(n)], [np.zeros((n, L * nu))]
+        for i in range(L):
+            Sx.append(self.Phi @ Sx[-1])
+            Su.append(self.Phi @ Su[-1])
+            Su[-1][:, i * nu : (i + 1) * nu] += self.Gam
+        Hxx, Hux, Huu = np.zeros((n, n)), np.zeros((L * nu, n)), np.zeros((L * nu, L * nu))
+        for i in range(L):
+            sl = slice(i * nu, (i + 1) * nu)
+            QSx, QSu = self.Q @ Sx[i], self.Q @ Su[i]
+            Hxx += Sx[i].T @ QSx
+            Hux += Su[i].T @ QSx
+            Hux[sl] += self.S @ Sx[i]
+            Huu += Su[i].T @ QSu
+            SSu = self.S @ Su[i]
+            Huu[sl] += SSu
+            Huu[:, sl] += SSu.T
+            Huu[sl, sl] += self.R
+        return np.array(Sx), np.array(Su), Hxx, Hux, 0.5 * (Huu + Huu.T)
+
+    def _block_vectors(self, k0, L, Su):
+        """Load-driven offsets e_i and the linear cost terms (gx, gu) of the block starting at interval k0."""
+        n, nu = self.iv.n, self.iv.nu
+        e = np.zeros((L + 1, n))
+        gx, gu = np.zeros(n), np.zeros(L * nu)
+        Sx_i = np.eye(n)
+        for i in range(L):
+            k, sl = k0 + i, slice(i * nu, (i + 1) * nu)
+            lin = self.Q @ e[i] + self.qx[k]
+            gx += Sx_i.T @ lin
+            gu += Su[i].T @ lin
+            gu[sl] += self.S @ e[i] + self.qu[k]
+            e[i + 1] = self.Phi @ e[i] + self.c[k]
+            Sx_i = self.Phi @ Sx_i
+        return e, gx, gu
+
+    # -- the QP -------------------------------------------------------------------
     def _assemble(self):
-        iv, sc, N = self.iv, self.sc, self.grid.intervals
-        n, nu = iv.n, iv.nu
-        ou, ox, nz = self._offsets()
-        Q, S, R, qx, qu = self._stage_cost()
-        xs0 = self.prob.x0 / sc.sx
-        g = np.zeros(nz)
-        Hb = [R]
-        for k in range(1, N):
-            Hb.append(np.block([[Q, S.T], [S, R]]))
-            g[ox[k - 1] : ox[k - 1] + n] += qx[k]
-        for k in range(N):
-            g[ou[k] : ou[k] + nu] += qu[k]
-        g[ou[0] : ou[0] + nu] += S @ xs0
+        n, nu = self.iv.n, self.iv.nu
+        xs0 = self.prob.x0 / self.sc.sx
+        maps = {L: self._block_maps(L) for L in {L for _, L in self.blocks}}
+        Hb, g, rows, cols, vals, bvec = [], [], [], [], [], []
+        self.offsets, off = [], 0  # (offset of x_b or None, offset of U_b)
+        for b, (k0, L) in enumerate(self.blocks):
+            Sx, Su, Hxx, Hux, Huu = maps[L]
+            e, gx, gu = self._block_vectors(k0, L, Su)
+            ox = None if b == 0 else off
+            oU = off if b == 0 else off + n
+            self.offsets.append((ox, oU, L))
+            if b == 0:  # x_0 is data: its cross terms become linear terms
+                Hb.append(Huu)
+                g.append(gu + Hux @ xs0)
+            else:
+                Hb.append(np.block([[Hxx, Hux.T], [Hux, Huu]]))
+                g += [gx, gu]
+            off = oU + L * nu
+            _put(rows, cols, vals, Su[L], b * n, oU)
+            _put(rows, cols, vals, -np.eye(n), b * n, off)
+            if b:
+                _put(rows, cols, vals, Sx[L], b * n, ox)
+            bvec.append(-e[L] - (Sx[L] @ xs0 if b == 0 else 0.0))
         Hb.append(np.zeros((n, n)))
+        g.append(np.zeros(n))
+        nz = off + n
         H = sp.block_diag(Hb, format="csc")
-        Gam, Phi = iv.Gam * sc.su / sc.sx, iv.Phi
-        c = (self.loads @ iv.Gd.T) / sc.sx  # (N, n)
-        rows, cols, vals = [], [], []
+        Acon = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                             shape=(len(self.blocks) * n, nz))  # fmt: skip
+        self.H, self.A = _dm(H), _dm(Acon)
+        self.g, self.b = np.concatenate(g), np.concatenate(bvec)
+        ulim = np.inf if self.s.u_max is None else self.s.u_max / self.sc.su
+        self.lbx, self.ubx = np.full(nz, -np.inf), np.full(nz, np.inf)
+        for _, oU, L in self.offsets:
+            self.lbx[oU : oU + L * nu], self.ubx[oU : oU + L * nu] = -ulim, ulim
 
-        def put(block, r0, c0):
-            rr, cc = np.nonzero(block)  # structural zeros would break HPIPM's "-I" detection
-            rows.append(rr + r0), cols.append(cc + c0), vals.append(block[rr, cc])
-
-        for k in range(N):
-            put(Gam, k * n, ou[k])
-            put(-np.eye(n), k * n, ox[k])
-            if k:
-                put(Phi, k * n, ox[k - 1])
-        Acon = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(N * n, nz))
-        b = -c
-        b[0] -= Phi @ xs0
-        ulim = np.inf if self.s.u_max is None else self.s.u_max / sc.su
-        lbx, ubx = np.full(nz, -np.inf), np.full(nz, np.inf)
-        for k in range(N):
-            lbx[ou[k] : ou[k] + nu], ubx[ou[k] : ou[k] + nu] = -ulim, ulim
-        self.H, self.g, self.A, self.b, self.lbx, self.ubx = ca.DM(H), g, ca.DM(Acon), b.ravel(), lbx, ubx
-        self.nz = nz
-
-    # -- solver -----------------------------------------------------------------
+    # -- solver -------------------------------------------------------------------
     def build(self):
         name = self.s.solver_name
         opts = _merge(_QP_DEFAULTS[name], self.s.solver_options)
         opts.update(error_on_fail=False, print_time=False)
         if name == "hpipm":
-            N, n, nu = self.grid.intervals, self.iv.n, self.iv.nu
-            opts.update(N=N, nx=[0] + [n] * N, nu=[nu] * N + [0], ng=[0] * (N + 1))
+            B, n, nu = len(self.blocks), self.iv.n, self.iv.nu
+            opts.update(N=B, nx=[0] + [n] * B, nu=[L * nu for _, L in self.blocks] + [0], ng=[0] * (B + 1))
         self.solver = _make(ca.conic, "collocation_qp", name, {"h": self.H.sparsity(), "a": self.A.sparsity()}, opts)
         return self
 
     def solve(self):
-        t0 = time.perf_counter()
-        res = self.solver(h=self.H, g=self.g, a=self.A, lba=self.b, uba=self.b, lbx=self.lbx, ubx=self.ubx)
-        elapsed = time.perf_counter() - t0
-        z = np.array(res["x"], dtype=float).ravel()
-        stats = self.solver.stats()
-        return self._unpack(z), _status(stats), bool(stats.get("success", False)), _iters(stats), elapsed
+        args = dict(h=self.H, g=self.g, a=self.A, lba=self.b, uba=self.b, lbx=self.lbx, ubx=self.ubx)
+        z, status, success, iters, elapsed = _call(self.solver, args, self.s.solver_name, np.zeros(self.g.size))
+        return self._unpack(z), status, success, iters, elapsed
 
     def _unpack(self, z):
-        """Boundary states and inputs (physical units) from the scaled solution."""
-        n, nu, N = self.iv.n, self.iv.nu, self.grid.intervals
-        ou, ox, _ = self._offsets()
-        u = np.array([z[o : o + nu] for o in ou]) * self.sc.su
-        x = np.vstack([self.prob.x0, np.array([z[o : o + n] for o in ox]) * self.sc.sx])
-        return x, u, None  # collocation states: recovered from the interval maps
+        """Inputs from the solution; states by the interval maps from x_0, so that x and u are
+        consistent with the collocation equations whatever the solver's accuracy."""
+        nu, iv = self.iv.nu, self.iv
+        u = np.concatenate([z[oU : oU + L * nu].reshape(L, nu) for _, oU, L in self.offsets]) * self.sc.su
+        x = [self.prob.x0]
+        for k in range(self.grid.intervals):
+            x.append(iv.Phi @ x[-1] + iv.Gam @ u[k] + iv.Gd @ self.loads[k])
+        return np.array(x), u, None
+
+
+def _put(rows, cols, vals, block, r0, c0):
+    """Append the nonzeros of ``block`` at (r0, c0): explicit zeros would break HPIPM's "-I" pattern."""
+    rr, cc = np.nonzero(block)
+    rows.append(rr + r0), cols.append(cc + c0), vals.append(block[rr, cc])
+
+
+def _dm(M: sp.spmatrix) -> ca.DM:
+    """scipy sparse -> casadi DM through the CSC arrays (ca.DM(scipy) is slow)."""
+    M = sp.csc_matrix(M)
+    M.sort_indices()
+    return ca.DM(ca.Sparsity(M.shape[0], M.shape[1], M.indptr.tolist(), M.indices.tolist()), M.data)
 
 
 class _Full:
-    """All collocation states as decision variables (SX), stage order
+    """All collocation states as decision variables, stage order
     w = [x_0, u_0, X_0, x_1, u_1, X_1, ..., x_N]; constraints: the initial condition,
-    then per interval [gap_k, collocation_k], all equalities."""
+    then per interval [gap_k, collocation_k], all equalities. One interval is an SX
+    function; the NLP maps it over the grid."""
 
     def __init__(self, prob, grid, s: CollocationSettings):
         self.prob, self.grid, self.s = prob, grid, s
-        self.iv = _Interval(prob, grid, s.input)
+        self.iv = _Interval(prob, grid, s.input).condense(prob)  # condensed maps: the initial guess
         self.sc = _Scaling.of(prob, s)
         self.loads = prob.load(grid.t_collocation)
 
     def _stage(self):
-        """SX function of one interval: (x_k, u_k, X_k, d_k) -> (gap residual part, collocation residual, cost)."""
+        """SX function of one interval (scaled): (x_k, u_k, X_k, d_k) -> (x_{k+1} from the polynomial,
+        collocation residuals, cost / Jref)."""
         iv, sc, p, r = self.iv, self.sc, self.prob, self.s.r
         n, d, nu = iv.n, iv.d, iv.nu
         x, u, X, dk = ca.SX.sym("x", n), ca.SX.sym("u", nu), ca.SX.sym("X", n * d), ca.SX.sym("d", d)
@@ -781,7 +862,7 @@ class _Full:
 
     def _guess(self):
         """Free response (u = 0) from the condensed maps: a feasible start for the interior point."""
-        iv = _Interval(self.prob, self.grid, self.s.input).condense(self.prob)
+        iv = self.iv
         x, parts = self.prob.x0.copy(), []
         for k in range(self.grid.intervals):
             X = iv.Xx @ x + iv.Xd @ self.loads[k]
@@ -793,12 +874,9 @@ class _Full:
         return w
 
     def solve(self):
-        t0 = time.perf_counter()
-        res = self.solver(x0=self.x_guess, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
-        elapsed = time.perf_counter() - t0
-        wopt = np.array(res["x"], dtype=float).ravel()
-        stats = self.solver.stats()
-        return self._unpack(wopt), _status(stats), bool(stats.get("success", False)), _iters(stats), elapsed
+        args = dict(x0=self.x_guess, lbx=self.lbx, ubx=self.ubx, lbg=0, ubg=0)
+        w, status, success, iters, elapsed = _call(self.solver, args, self.s.solver_name, self.x_guess)
+        return self._unpack(w), status, success, iters, elapsed
 
     def _unpack(self, w):
         n, nu, N, m = self.iv.n, self.iv.nu, self.grid.intervals, self.stage_size
@@ -806,6 +884,22 @@ class _Full:
         u = np.array([w[k * m + n : k * m + n + nu] for k in range(N)]) * self.sc.su
         X = np.array([w[k * m + n + nu : (k + 1) * m] for k in range(N)]) * self.sc.sx
         return x, u, X
+
+
+def _call(solver, args: dict, plugin: str, fallback: np.ndarray):
+    """Run a CasADi solver; a solver that throws (error_on_fail is off, but some plugins still
+    raise) is reported as a failed solve with its message and the ``fallback`` point
+    (zero input: the free response)."""
+    t0 = time.perf_counter()
+    try:
+        res = solver(**args)
+    except RuntimeError as exc:
+        message = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+        return fallback.copy(), f"solver exception: {message}", False, -1, time.perf_counter() - t0
+    elapsed = time.perf_counter() - t0
+    stats = solver.stats()
+    z = np.array(res["x"], dtype=float).ravel()
+    return z, _status(stats, plugin), bool(stats.get("success", False)), _iters(stats), elapsed
 
 
 def _merge(defaults: dict, user: dict) -> dict:
@@ -823,10 +917,12 @@ def _make(factory, fname, plugin, problem, opts):
         raise ValueError(f"solver_options: CasADi refused the {plugin!r} set-up: {str(exc).splitlines()[-1]}") from exc
 
 
-def _status(stats) -> str:
+def _status(stats, plugin: str) -> str:
+    """The solver's own status text (numeric codes named here)."""
     st = stats.get("return_status", stats.get("unified_return_status", "unknown"))
-    if isinstance(st, (int, np.integer)) and "hpipm" in str(stats.get("solver", "hpipm")):
-        return _HPIPM_STATUS.get(int(st), str(st))
+    if isinstance(st, numbers.Integral):  # hpipm's codes; fatrop returns 0 on success
+        table = _HPIPM_STATUS if plugin == "hpipm" else {0: "SUCCESS"}
+        return table.get(int(st), f"return code {int(st)}")
     return str(st)
 
 
@@ -887,7 +983,7 @@ class DirectCollocation:
             success, status = False, f"{status} (non-finite iterate, replaced by zeros)"
             x, u = np.zeros_like(x), np.zeros_like(u)
             X = None if X is None else np.zeros_like(X)
-        iv = _Interval(p, g, s.input).condense(p)
+        iv = self.transcription.iv
         loads = p.load(g.t_collocation)
         if X is None:  # condensed route: the collocation equations give the states at the points
             X = x[:-1] @ iv.Xx.T + u @ iv.Xu.T + loads @ iv.Xd.T  # (N, d n)
