@@ -127,7 +127,9 @@ def modal_reduction(ss: StateSpaceModel, n_modes: int,
     outs = {}
     for name in outputs:
         C, D, E = ss.output(name)
-        if np.any(E != 0):
+        # Outputs that respond to the input's rate (E) have no place in x' = A x + B u, y = C x + D u;
+        # E is judged against the output's own scale, as in StateSpaceModel.to_control.
+        if np.any(np.abs(E) > 1e-12 * max(1.0, np.abs(C).max())):
             continue
         Cm = np.linalg.solve(R.T, C) @ P
         Cs, Cf = Cm[:k], Cm[k:]
