@@ -107,7 +107,7 @@ def cmd_reproduce(args) -> dict:
     result = r.to_dict()
     if not args.json:
         print(f"Thesis Table 2 -- {r.label}")
-        print(f"  scheme: static Baz beam each step with the strain of the previous step, eps_k = Kg w_k (opposing),")
+        print("  scheme: static Baz beam each step with the strain of the previous step, eps_k = Kg w_k (opposing),")
         print(f"  dt = {r.dt:g} s, max |w(L)| over {r.window_periods:g} load periods from rest")
         print(f"  calibration: {r.calibration}: c = {r.calibrated_c:.6f} (1/c = {1 / r.calibrated_c:.4f});"
               f" Table 1 would need G2 = {r.equivalent_g2_pa:.4g} Pa or E1 = {r.equivalent_e1_pa:.4g} Pa")

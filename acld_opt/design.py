@@ -697,8 +697,6 @@ def full_model_check(plant: DesignPlant, sol: GainSolution) -> dict:
     """The design's gains on the full-order model: closed-loop decay rate (eigenvalues;
     spillover into the modes the design model left out shows here) and, for the
     frequency-domain objectives, their value."""
-    from .stability import FeedbackLaw  # noqa: F401  (same sign convention: eps = -K y)
-
     ss = plant.ss
     if sol.settings.law == "state":
         return {"decay_rate": None, "objective": None}
@@ -782,8 +780,7 @@ class DesignReport:
         lines = [
             f"{self.problem}: {self.settings.objective} objective, {self.settings.law} feedback (eps = -K y),"
             f" design model with {self.settings.n_modes} modes",
-            f"  gains: " + ", ".join(f"K[{k}] = {v:.6g}" for k, v in s.gains().items())
-            + ("" if self.settings.law == "state" else ""),
+            "  gains: " + ", ".join(f"K[{k}] = {v:.6g}" for k, v in s.gains().items()),
             f"  objective {s.objective:.6g} ({'solved' if s.success else 'FAILED'}: {s.status},"
             f" {s.iterations} iterations, {s.solve_time:.2f} s); decay rate {s.decay_rate:.4g} 1/s",
             f"  certificate (cvxpy LMI, {c.solver}): {'yes' if c.certified else 'NO'}, margin alpha = {c.alpha:.4g} 1/s",

@@ -164,8 +164,8 @@ class _Symbolic:
             return E
         K1, K3 = P["E1"] * P["h1"], P["E3"] * P["h3"]
         h = P["h2"] + P["h1"] / 2 + P["h3"] / 2
-        w_x, w_xt = self._field("w", xg, L, 1), self._field("w", xg, L, 1, rate=True)
-        u3, u3_x = self._field("u3", xg, L), self._field("u3", xg, L, 1)
+        w_xt = self._field("w", xg, L, 1, rate=True)
+        u3_x = self._field("u3", xg, L, 1)
         s, s_x = self._field("s", xg, L), self._field("s", xg, L, 1)
         u1_x = s_x + u3_x - h * w_xx
         gamma = s / P["h2"]

@@ -11,7 +11,7 @@ from scipy.optimize import brentq
 from acld_opt import load_problem
 from acld_opt.modal import eigenvalue_sensitivity, frequency_sensitivity, modal_analysis
 from acld_opt.model import build_model
-from acld_opt.problem import Beam, Core, ConstrainingLayer, Layer, Problem
+from acld_opt.problem import Beam, Layer, Problem
 from acld_opt.statespace import state_space
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
