@@ -40,6 +40,7 @@ LAWS = {
     "velocity": ("tip_velocity",),
     "slope_rate": ("tip_slope_rate",),
     "pd": ("tip_displacement", "tip_velocity"),
+    "u1_rate": ("u1_tip_rate",),
     "state": (),
 }
 
@@ -53,7 +54,9 @@ class DesignSettings:
     objective : str
         One of :data:`OBJECTIVES`.
     law : str
-        One of :data:`LAWS` (``state``: full-state feedback on the reduced model).
+        One of :data:`LAWS` (``state``: full-state feedback on the reduced model;
+        ``u1_rate``: the constraining layer's tip velocity u1_t(L), which responds
+        to the strain rate, so that the strain becomes a state of the loop).
     n_modes : int
         Bending modes kept in the design model.
     alpha : float
@@ -111,6 +114,23 @@ class DesignPlant:
     reduced: object = field(repr=False)
     ss: object = field(repr=False)
     q_stability: np.ndarray | None = field(default=None, repr=False)  # Q of the stability-only Lyapunov constraint
+    strain_row: np.ndarray | None = field(default=None, repr=False)  # eps = strain_row x when eps is a state
+    base: "DesignPlant | None" = field(default=None, repr=False)  # the plant before the strain became a state
+    rate_law: tuple[float, float] | None = None  # (D, E) of the fed-back output y = C x + D eps + E eps'
+
+    def physical_gains(self, K: np.ndarray) -> np.ndarray:
+        """The gains of eps = -K y. For a rate law the NLP's gain is K1 of eps' = -K1 eps - C x / E,
+        and K = 1 / (K1 E - D)."""
+        if self.rate_law is None:
+            return K
+        D, E = self.rate_law
+        return 1.0 / (K * E - D)
+
+    def strain(self, K):
+        """Row r with eps = r x in the closed loop (numpy or CasADi gains)."""
+        if self.strain_row is not None:
+            return self.strain_row if isinstance(K, np.ndarray) else ca.DM(self.strain_row).T
+        return -(K @ self.C_y) if isinstance(K, np.ndarray) else -ca.mtimes(K.T, ca.DM(self.C_y))
 
     @property
     def n(self) -> int:
@@ -137,16 +157,38 @@ def design_plant(problem: Problem, settings: DesignSettings, model=None) -> Desi
     # to the tip and on rate outputs), which static feedback and H2 cannot carry.
     red = modal_reduction(ss, settings.n_modes, outputs, method="truncate")
     names = LAWS[settings.law] or ()
-    C_y = np.vstack([red.output(n)[0] for n in names]) if names else np.eye(red.n_states)
+    if settings.law == "u1_rate":
+        C_y = np.zeros((1, red.n_states))  # replaced by the augmented plant below
+    else:
+        C_y = np.vstack([red.output(n)[0] for n in names]) if names else np.eye(red.n_states)
     c_z, _ = red.output("tip_displacement")
     static = float(c_z @ np.linalg.solve(-red.A, red.B[:, 0]) + red.output("tip_displacement")[1][0])
-    return DesignPlant(
+    plant = DesignPlant(
         A=red.A, b_u=red.B[:, 0], b_d=red.B[:, 1] * exc.amplitude, C_y=C_y, c_z=c_z,
         outputs=names or tuple(f"z{i}" for i in range(red.n_states)), omega_d=exc.frequency,
         load_input=load, load_amplitude=exc.amplitude, static_sensitivity=static,
         strain_limit=_strain_limit(problem), first_frequency=2 * np.pi * red.frequencies_hz[0],
         reduced=red, ss=ss,
     )  # fmt: skip
+    return _with_rate_output(plant, names[0]) if settings.law == "u1_rate" else plant
+
+
+def _with_rate_output(plant: DesignPlant, name: str) -> DesignPlant:
+    """Static feedback of an output with y = C x + D eps + E eps' (E != 0) makes the strain
+    a state: eps' = -(1 + K D)/(K E) eps - C x / E. With v = eps' as the input of the plant
+    augmented by eps, that is static feedback v = -K1 eps, K1 = (1 + K D)/(K E), of a fixed
+    augmented A: the Lyapunov NLP then applies unchanged, over K1."""
+    C, D, E = plant.ss.output(name)
+    red = plant.reduced
+    if abs(E[1]) > 0 or abs(D[1]) > 0:
+        raise ValueError(f"law: {name} responds directly to the load; not supported")
+    Cr = np.real(C @ red.T_inv)  # on the kept modes
+    n = plant.n
+    A = np.block([[plant.A, plant.b_u[:, None]], [-(Cr / E[0])[None, :], np.zeros((1, 1))]])
+    e = np.r_[np.zeros(n), 1.0]
+    return DesignPlant(**{**plant.__dict__, "A": A, "b_u": e, "b_d": np.r_[plant.b_d, 0.0], "C_y": e[None, :],
+                          "c_z": np.r_[plant.c_z, 0.0], "strain_row": e, "base": plant,
+                          "rate_law": (float(D[0]), float(E[0]))})  # fmt: skip
 
 
 def _strain_limit(problem: Problem) -> float | None:
@@ -168,7 +210,7 @@ def frequency_response(plant: DesignPlant, K: np.ndarray, omega: float) -> tuple
     the design load (its amplitude included) at ``omega`` [rad/s]."""
     Acl = plant.closed_loop(K)
     x = np.linalg.solve(1j * omega * np.eye(plant.n) - Acl, plant.b_d)
-    return complex(plant.c_z @ x), complex(-(K @ plant.C_y) @ x)
+    return complex(plant.c_z @ x), complex(plant.strain(K) @ x)
 
 
 def h2_cost(plant: DesignPlant, K: np.ndarray, r: float) -> float:
@@ -178,7 +220,7 @@ def h2_cost(plant: DesignPlant, K: np.ndarray, r: float) -> float:
     Acl = plant.closed_loop(K)
     if np.max(np.linalg.eigvals(Acl).real) >= 0:
         return np.inf
-    k = K @ plant.C_y
+    k = plant.strain(K)
     P = sla.solve_continuous_lyapunov(Acl.T, -(np.outer(plant.c_z, plant.c_z) + r * np.outer(k, k)))
     return float(plant.b_d @ P @ plant.b_d)
 
@@ -223,14 +265,19 @@ class GainSolution:
     strain_amplitude: float  # at the design load [-]
     settings: DesignSettings
     outputs: tuple[str, ...]
+    physical: np.ndarray | None = None  # the gains of eps = -K y where the NLP works on another variable
 
     def gains(self) -> dict[str, float]:
-        return {name: float(k) for name, k in zip(self.outputs, self.K)}
+        """Gains of eps = -K y by output name."""
+        K = self.K if self.physical is None else self.physical
+        return {name: float(k) for name, k in zip(self.outputs, K)}
 
 
 def gain_units(plant: DesignPlant) -> np.ndarray:
     """A natural unit for each gain: the one that cancels the static sensitivity at the
     first mode (output i responds y_i / w(L) there), so the NLP's variables are O(1)."""
+    if plant.rate_law is not None:  # K1 = (1 + K D)/(K E) is D/E at infinite K
+        return np.array([abs(plant.rate_law[0] / plant.rate_law[1])])
     lam, V = np.linalg.eig(plant.A)
     v = V[:, np.argmin(np.abs(lam))]
     ratio = np.abs(plant.C_y @ v) / max(abs(plant.c_z @ v), 1e-300)
@@ -246,6 +293,8 @@ def optimise_gains(plant: DesignPlant, settings: DesignSettings, K0=None) -> Gai
             " to be a bounded design problem"
         )
     starts = [np.asarray(K0, dtype=float)] if K0 is not None else starting_gains(plant, settings)
+    if not starts:
+        raise ValueError(f"law {settings.law!r}: no stabilising start on the gain grid")
     best = None
     for start in starts:
         sol = _solve_once(plant, settings, start)
@@ -267,6 +316,8 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
     units = gain_units(plant)
     mags = np.r_[0.0, np.logspace(-3, 3, points // 2)]
     axis = np.r_[-mags[::-1], mags[1:]]
+    if plant.rate_law is not None:  # passive gains K > 0: K1 = D/E (1 + 1/(K D))
+        axis = np.sign(plant.rate_law[0] / plant.rate_law[1]) * (1 + np.logspace(-4, 4, points))
     if m == 1:
         grid = [np.array([g]) for g in axis]
     else:
@@ -276,6 +327,8 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
     scored = []
     for g in grid:
         K = g * units
+        if plant.rate_law is not None and not np.all(plant.physical_gains(K) > 0):
+            continue  # passive rate feedback only (see _solve_balanced)
         if np.max(np.linalg.eigvals(plant.closed_loop(K)).real) >= -settings.alpha:
             continue
         if plant.strain_limit is not None and abs(frequency_response(plant, K, plant.omega_d)[1]) > plant.strain_limit:
@@ -284,7 +337,8 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
         if np.isfinite(v):
             scored.append((v, tuple(K)))
     scored.sort()
-    return [np.array(k) for _, k in scored[:2]] + [np.zeros(m)]
+    best = [np.array(k) for _, k in scored[:2]]
+    return best if plant.rate_law is not None else best + [np.zeros(m)]  # K1 = 0 is an active gain
 
 
 def _with_outputs(plant: DesignPlant, C_y, outputs) -> DesignPlant:
@@ -334,7 +388,8 @@ def _balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray) -> D
     Ri = np.linalg.inv(R)
     q_stab = Ri.T @ (np.eye(plant.n) if plant.q_stability is None else plant.q_stability) @ Ri
     return DesignPlant(**{**plant.__dict__, "A": R @ plant.A @ Ri, "b_u": R @ plant.b_u, "b_d": R @ plant.b_d,
-                          "C_y": plant.C_y @ Ri, "c_z": plant.c_z @ Ri, "q_stability": q_stab})  # fmt: skip
+                          "C_y": plant.C_y @ Ri, "c_z": plant.c_z @ Ri, "q_stability": q_stab,
+                          "strain_row": None if plant.strain_row is None else plant.strain_row @ Ri})  # fmt: skip
 
 
 def _solve_balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray) -> GainSolution:
@@ -360,6 +415,11 @@ def _solve_balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray
     opti.subject_to(_tril(ca.mtimes(Ash.T, P) + ca.mtimes(P, Ash) + _q_matrix(plant, settings, K)) == 0)
     opti.subject_to(_diag(L) >= 1e-6)
     opti.subject_to(opti.bounded(-settings.gain_max, k, settings.gain_max))
+    if plant.rate_law is not None:
+        # Only K > 0 (eps = -K u1_t(L)) keeps the piezo's power non-positive (physics notes, sec. 4);
+        # the design model alone would also accept active gains that its truncation cannot judge.
+        D, E = plant.rate_law
+        opti.subject_to(np.sign(E) * (K * E - D) >= 1e-9 * abs(D))  # K = 1/(K1 E - D) > 0
     if settings.objective == "decay":
         opti.subject_to(opti.bounded(0, alpha, 1.0))
         opti.subject_to(opti.bounded(-1e3, Lv, 1e3))  # bounded P: alpha stays below the boundary
@@ -393,8 +453,9 @@ def _solution(plant, settings, Kn, ok, stats, elapsed) -> GainSolution:
         # IPOPT's "acceptable level" stops short of its tolerances (flat objectives): not an optimum.
         ok = False
     strain = abs(frequency_response(plant, Kn, plant.omega_d)[1]) if finite else np.inf
+    physical = plant.physical_gains(Kn) if plant.rate_law is not None and finite else None
     return GainSolution(Kn, value, ok, status, int(stats.get("iter_count", -1)), elapsed, decay, strain,
-                        settings, plant.outputs)  # fmt: skip
+                        settings, plant.outputs, physical)  # fmt: skip
 
 
 def _cholesky_or_identity(P: np.ndarray) -> np.ndarray:
@@ -428,10 +489,9 @@ def _q_weights(plant, settings, K):
     """The H2 weight Q = c_z^T c_z + r k^T k, normalised by |c_z|^2 (works for numpy and CasADi K)."""
     r = _weight(plant, settings)
     unit = float(plant.c_z @ plant.c_z)
+    k = plant.strain(K)
     if isinstance(K, np.ndarray):
-        k = K @ plant.C_y
         return (np.outer(plant.c_z, plant.c_z) + r * np.outer(k, k)) / unit
-    k = ca.mtimes(K.T, ca.DM(plant.C_y))
     return (ca.DM(np.outer(plant.c_z, plant.c_z)) + r * ca.mtimes(k.T, k)) / unit
 
 
@@ -497,8 +557,8 @@ def _tip_response(plant, K, A, bu, bd, s, omega):
 
 def _strain_response(plant, K, A, bu, bd, s):
     xr, xi = _complex_solve(_closed(plant, K, A, bu), bd, plant.omega_d / s)
-    k = ca.mtimes(K.T, ca.DM(plant.C_y))
-    return -ca.mtimes(k, xr), -ca.mtimes(k, xi)
+    k = plant.strain(K)
+    return ca.mtimes(k, xr), ca.mtimes(k, xi)
 
 
 def _initial_guess(opti, plant, settings, k, Lv, k0, s):
@@ -637,6 +697,9 @@ def simulation_plant(plant: DesignPlant):
     T_inv = np.real(red.T_inv)
     maps = {name: (np.atleast_2d(C), np.atleast_2d(D), np.zeros_like(np.atleast_2d(D)))
             for name, (C, D) in red.outputs.items()}  # fmt: skip
+    for name in plant.outputs if plant.rate_law is not None else ():
+        C, D, E = ss.output(name)  # the rate output keeps its D and E: the simulator closes it exactly
+        maps[name] = (np.atleast_2d(np.real(C @ T_inv)), np.atleast_2d(D), np.atleast_2d(E))
     return sim.Plant(
         A=red.A, B=red.B, inputs=tuple(red.inputs), output_maps=maps,
         Px=full.Px @ T_inv, Pu=full.Pu, Vx=full.Vx @ T_inv, Vu=full.Vu, Vdu=full.Vdu,
@@ -659,7 +722,7 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
         raise ValueError("simulated_objective: full-state gains act on the design model's states only")
     model = simulation_plant(plant)
     u_name = plant.ss.inputs[0]
-    laws = [sim.proportional(name, float(k), u_name) for name, k in zip(plant.outputs, sol.K)]
+    laws = [sim.proportional(name, k, u_name) for name, k in sol.gains().items()]
     obj = sol.settings.objective
     settle = 8.0 / sol.decay_rate  # the slowest kept transient down by e^-8
     fine = 2 * np.pi / (100 * _fastest_kept(plant))
@@ -686,7 +749,8 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
         lam, W = np.linalg.eig(plant.closed_loop(sol.K).T)
         j = int(np.argmax(lam.real))
         run = sim.simulate(model, laws, sim.initial_state(np.ones(model.n_states)), t_end=2 * settle, dt=fine)
-        eta = run.states @ W[:, j]
+        states = run.states if plant.rate_law is None else np.column_stack([run.states, run.input(u_name)])
+        eta = states @ W[:, j]
         keep = np.abs(eta) > 1e-200
         value = float(-np.polyfit(run.t[keep], np.log(np.abs(eta[keep])), 1)[0])
         method = "slope of log |eta| of the slowest mode's coordinate along a simulated free decay"
@@ -700,14 +764,21 @@ def full_model_check(plant: DesignPlant, sol: GainSolution) -> dict:
     ss = plant.ss
     if sol.settings.law == "state":
         return {"decay_rate": None, "objective": None}
-    C = sum(k * ss.output(name)[0] for name, k in zip(plant.outputs, sol.K))
-    Acl = ss.A - np.outer(ss.B[:, 0], C)
+    gains = sol.gains()
+    C = sum(k * ss.output(name)[0] for name, k in gains.items())
+    D = sum(k * ss.output(name)[1][0] for name, k in gains.items())
+    E = sum(k * ss.output(name)[2][0] for name, k in gains.items())
+    if E != 0:  # the strain is a state: K E eps' = -(1 + K D) eps - K C x (gains folded into C, D, E)
+        Acl = np.block([[ss.A, ss.B[:, :1]], [-(C / E)[None, :], np.array([[-(1 + D) / E]])]])
+    else:
+        Acl = ss.A - np.outer(ss.B[:, 0], C / (1 + D))
     decay = float(-np.max(np.linalg.eigvals(Acl).real))
     value = None
     if sol.settings.objective == "amplitude":
-        cz, dz, _ = ss.output("tip_displacement")
-        x = np.linalg.solve(1j * plant.omega_d * np.eye(ss.n_states) - Acl, ss.B[:, 1] * plant.load_amplitude)
-        value = float(abs(cz @ x))
+        cz, _, _ = ss.output("tip_displacement")
+        b = np.r_[ss.B[:, 1], np.zeros(Acl.shape[0] - ss.n_states)] * plant.load_amplitude
+        x = np.linalg.solve(1j * plant.omega_d * np.eye(Acl.shape[0]) - Acl, b)
+        value = float(abs(cz @ x[: ss.n_states]))
     return {"decay_rate": decay, "objective": value}
 
 
@@ -848,9 +919,10 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
         say("checking the objective with the simulator")
         sim = simulated_objective(plant, sol)
     full = full_model_check(plant, sol)
-    lqr, lqg = lqr_baseline(plant, settings), lqg_baseline(plant, settings)
+    base = plant.base or plant  # baselines act on the strain itself
+    lqr, lqg = lqr_baseline(base, settings), lqg_baseline(base, settings)
     say("collocation bound")
-    bound, note = collocation_bound(plant, settings)
+    bound, note = collocation_bound(base, settings)
     say("thesis scheme optimum (reproduction)")
     kg_opt = scheme_optimum()[0]
     written = write_plots(plant, sol, plots) if plots else []

@@ -133,3 +133,23 @@ def test_amplitude_design_sits_on_the_actuator_limit():
 def test_settings_are_validated(field, value, message):
     with pytest.raises(ValueError, match=message):
         DesignSettings(**{field: value})
+
+
+def test_constraining_layer_rate_law_is_passive_and_checked():
+    """eps = -K u1_t(L): u1_t(L) responds to the strain rate (E != 0), so the strain becomes a
+    state; only K > 0 is allowed (the piezo's power is then never positive, physics notes sec. 4).
+    The design is checked by the simulator (which closes the E term exactly) and stays stable
+    on the full-order model, as a passive law must."""
+    from acld_opt.design import full_model_check
+
+    settings = DesignSettings(objective="h2", law="u1_rate")
+    plant = design_plant(THESIS, settings)
+    sol = optimise_gains(plant, settings)
+    assert sol.success, sol.status
+    assert sol.gains()["u1_tip_rate"] > 0
+    assert simulated_objective(plant, sol).relative_error < 1e-3
+    assert certify(plant.closed_loop(sol.K)).certified
+    assert full_model_check(plant, sol)["decay_rate"] > 0
+    # Little authority on Table 1: the h2 cost barely moves from the open loop's.
+    open_loop = objective_value(plant, np.array([1e12]), settings)  # K1 -> infinity is K -> 0
+    assert sol.objective <= open_loop
