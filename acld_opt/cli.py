@@ -103,6 +103,7 @@ def cmd_stability(args) -> dict:
 def cmd_reproduce(args) -> dict:
     from .thesis import reproduce_table2
 
+    _Progress(False)("running the thesis scheme and the continuous-time model")
     r = reproduce_table2(load_problem(_problem_path(args.problem)))
     result = r.to_dict()
     if not args.json:
@@ -164,6 +165,7 @@ def cmd_simulate(args) -> dict:
     if problem.actuator is None:
         raise ProblemError(f"{problem.name}: the bang-bang damper needs a bonded-film [actuator] (tip moment)")
     rate = None if args.continuous else args.sample_rate
+    _Progress(False)(f"simulating the free decay of {problem.name} under the bang-bang law")
     result = run_damper(problem, args.vc, mode=args.mode, sample_rate=rate)
     out = result.to_dict()
     if not args.json:
