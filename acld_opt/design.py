@@ -508,7 +508,7 @@ def _q_matrix(plant, settings, K):
 def _nlp_objective(opti, plant, settings, K, A, bu, bd, P, alpha, s, K0):
     if settings.objective == "h2":
         # With time scaled by s and Q by |c_z|^2, bd^T P bd is H2^2 times a constant.
-        return ca.mtimes([ca.DM(bd).T, P, ca.DM(bd)]) / _h2_start(plant, settings, K0, A, bd)
+        return ca.mtimes([ca.DM(bd).T, P, ca.DM(bd)]) / _h2_start(plant, settings, K0, bd)
     if settings.objective == "decay":
         return -alpha
     if settings.objective == "harmonic":
@@ -528,7 +528,8 @@ def _nlp_objective(opti, plant, settings, K, A, bu, bd, P, alpha, s, K0):
     return t
 
 
-def _h2_start(plant, settings, K0, A, bd) -> float:
+def _h2_start(plant, settings, K0, bd) -> float:
+    """The NLP's h2 objective at the start, to normalise it to 1 there."""
     import scipy.linalg as sla
 
     Acl = plant.closed_loop(K0) / np.abs(plant.A).max()
