@@ -166,7 +166,7 @@ def cmd_simulate(args) -> dict:
         raise ProblemError(f"{problem.name}: the bang-bang damper needs a bonded-film [actuator] (tip moment)")
     rate = None if args.continuous else args.sample_rate
     _Progress(False)(f"simulating the free decay of {problem.name} under the bang-bang law")
-    result = run_damper(problem, args.vc, mode=args.mode, sample_rate=rate)
+    result = run_damper(problem, args.vc, mode=args.mode, sample_rate=rate, sensor=args.sensor)
     out = result.to_dict()
     if not args.json:
         print(f"{problem.name}: {out['label']}")
@@ -272,6 +272,9 @@ def build_parser() -> argparse.ArgumentParser:
     simu.add_argument("--sample-rate", type=_positive_float, default=1000.0, metavar="HZ",
                       help="controller rate with a zero-order hold [Hz] (default 1000, as in the experiment)")  # fmt: skip
     simu.add_argument("--continuous", action="store_true", help="continuous law with event location instead")
+    simu.add_argument("--sensor", choices=("tip_velocity", "tip_slope_rate"), default=None,
+                      help="signal of the sign law (default: tip velocity for mode 1, w_xt(L) for higher modes,"
+                           " as in the experiment; w_xt(L) is eq 2.7's printed signal)")  # fmt: skip
     _add_json_flag(simu)
     simu.set_defaults(run=cmd_simulate)
     return parser
