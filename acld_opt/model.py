@@ -220,9 +220,9 @@ class BeamModel:
 
     # -- construction -----------------------------------------------------------
     @classmethod
-    def build(cls, problem: Problem, n_modes: int | None = None, *, n_build: int | None = None) -> "BeamModel":
-        """Evaluate the symbolic matrices for ``problem``; ``n_build`` > ``n_modes``
-        builds a larger basis and keeps its first ``n_modes`` functions."""
+    def build(cls, problem: Problem, n_modes: int | None = None) -> "BeamModel":
+        """Evaluate the symbolic matrices for ``problem`` with ``n_modes`` functions per
+        field (None: the problem's value, else the converged default)."""
         n = n_modes or problem.discretisation.n_modes
         if n is None:
             from .modal import converged_n_modes
@@ -230,12 +230,11 @@ class BeamModel:
             n = converged_n_modes(problem)
         if n < 1:
             raise ProblemError(f"n_modes: must be a whole number >= 1, got {n}")
-        layout = Layout(tuple(field_constraints(problem).items()), max(n_build or n, n),
-                        problem.discretisation.axial_inertia)  # fmt: skip
+        layout = Layout(tuple(field_constraints(problem).items()), n, problem.discretisation.axial_inertia)
         params = parameter_values(problem)
         sym = _symbolic(layout)
         mats = {k: np.array(v) for k, v in zip(sym.matrix_names, sym.matrix_function(sym.pvec(params)))}
-        return cls(problem, layout.n, layout, params, mats).truncated(n)
+        return cls(problem, n, layout, params, mats)
 
     def with_parameters(self, **values: float) -> "BeamModel":
         """The same discretisation re-evaluated at other parameter values
