@@ -191,7 +191,11 @@ def cmd_modes(args) -> Outcome:
     model = build_model(problem, args.n_modes)
     _condition_warning(model)
     count = min(args.count, model.n_modes)
-    varying = problem.core is not None and problem.core.frequency_dependent
+    # the layer whose modulus depends on frequency: the core's material, else a free layer's
+    fl = problem.free_layer
+    layer = problem.core if problem.core is not None and problem.core.frequency_dependent else (
+        fl if fl is not None and fl.material is not None and fl.material.frequency_dependent else None)
+    varying = layer is not None
     with _MaterialWarnings():
         if varying:  # the nonlinear eigenproblem, each mode at its own frequency's modulus
             from .analysis.modal import nonlinear_modes
@@ -211,7 +215,7 @@ def cmd_modes(args) -> Outcome:
     failure = None
     if varying:
         result.update(
-            material=problem.core.material.name, converged=modes.converged.tolist(),
+            material=layer.material.name, converged=modes.converged.tolist(),
             iterations=modes.iterations.tolist(),
             core_modulus_at_mode=[[float(g.real), float(g.imag)] for g in modes.core_modulus],
             modal_strain_energy_loss_factors=modes.mse_loss_factors.tolist(),
@@ -230,9 +234,12 @@ def cmd_modes(args) -> Outcome:
         e, er = result["loss_factors"][i], result["reference"]["loss_factors"][i]
         lines.append(f"{i + 1:>4} {f:>16.6f} {fr:>14.6f} {abs(f - fr) / fr:>9.1e} {e:>13.6f} {er:>10.6f}")
     if varying:
-        lines.append(f"core: material {problem.core.material.name!r}, modulus at each mode's own frequency"
+        lines.append(f"{'core' if layer is problem.core else 'free layer'}: material {layer.material.name!r},"
+                     " modulus at each mode's own frequency"
                      " (nonlinear eigenproblem; eta MSE = modal strain energy estimate)")  # fmt: skip
-        lines.append(f"{'mode':>4} {'G real [Pa]':>13} {'G imag [Pa]':>13} {'eta MSE':>9} {'iterations':>10} converged")
+        sym = "G" if layer is problem.core else "E"
+        lines.append(f"{'mode':>4} {sym + ' real [Pa]':>13} {sym + ' imag [Pa]':>13} {'eta MSE':>9} {'iterations':>10}"
+                     " converged")  # fmt: skip
         for i in range(count):
             g = modes.core_modulus[i]
             lines.append(f"{i + 1:>4} {g.real:>13.5e} {g.imag:>13.5e} {modes.mse_loss_factors[i]:>9.6f}"
@@ -294,7 +301,7 @@ def cmd_frf(args) -> Outcome:
         frf = frf_response(model, np.linspace(args.from_hz, args.to_hz, args.points), output_signal=args.output_signal,
                            reference_points=args.reference_points)  # fmt: skip
     result = frf.to_dict()
-    if problem.has_treatment and problem.core.material is not None:
+    if problem.core is not None and problem.core.material is not None:
         result["material"] = problem.core.material.name
     peak = int(np.argmax(frf.magnitude))
     lines = [f"{problem.name}: {problem.description}",
@@ -312,18 +319,20 @@ def cmd_frf(args) -> Outcome:
 
 
 def cmd_stability(args) -> Outcome:
+    from .analysis.material_fit import time_domain_state_space
     from .analysis.stability import FeedbackLaw, critical_gains, feedback_loop
     from .physics.model import build_model
-    from .physics.statespace import state_space
 
     problem = load_problem(_problem_path(args.problem))
     model = build_model(problem, args.n_modes)
     _condition_warning(model)
-    ss = state_space(model, ("strain", "point_force"))
+    # Kelvin-Voigt for a constant core; a material core's internal-variable form (docs/materials.md 8.3)
+    ss, core = time_domain_state_space(model, ("strain", "point_force"))
     loop = feedback_loop(ss, FeedbackLaw(args.law, args.sign, args.tau))
     res = critical_gains(loop, args.gain_max)
     s = res.sigma
-    result = {"problem": problem.name, "n_modes": ss.model.n_modes, **res.to_dict(),
+    result = {"problem": problem.name, "n_modes": ss.model.n_modes, "n_states": ss.n_states,
+              "time_domain_core": core, **res.to_dict(),
               "convention": "eps = -K y with K = sigma G: G ('gain') the magnitude searched over 0 < G <= gain_max,"
                             " K the signed gain of the design command's convention"}  # fmt: skip
     for c in result["critical_gains"]:
@@ -334,8 +343,11 @@ def cmd_stability(args) -> Outcome:
     y = {"displacement": w, "velocity": f"d{w}/dt", "pd": f"({w} + tau d{w}/dt)"}[args.law]
     unit = {"displacement": "1/m", "velocity": "s/m", "pd": "1/m"}[args.law]
     lines = [(f"{problem.name}: {args.law} feedback eps = -K {y}, K = {'+' if s > 0 else '-'}G (sign {args.sign}),"
-              f" Kelvin-Voigt core, n_modes = {ss.model.n_modes}; K and G in {unit}"),
+              f" {'Kelvin-Voigt core' if core == 'kelvin-voigt' else 'core with internal variables'},"
+              f" n_modes = {ss.model.n_modes}, {ss.n_states} states; K and G in {unit}"),
              f"open loop {res.open_loop}"]  # fmt: skip
+    if core != "kelvin-voigt":
+        lines.insert(1, f"time-domain core: {core}")
     if not res.critical_gains:
         lines.append(f"no eigenvalue reaches the imaginary axis for 0 < G <= {args.gain_max:g}")
     for c in res.critical_gains:
@@ -377,13 +389,39 @@ def cmd_reproduce(args) -> Outcome:
     return Outcome(result, "\n".join(lines))
 
 
+def _robust_options(problem, args):
+    """The problem with the robust set the options ask for: ``--no-robust`` drops its [robust]
+    section, ``--robust-temperatures`` sets the set's temperatures (acld_opt.problem.robust)."""
+    from .problem.reader import temperature_of
+    from .problem.robust import Robust, check_robust
+
+    if args.no_robust:
+        if args.robust_temperatures is not None or args.robust_g2 is not None:
+            raise ValueError("--no-robust: not with --robust-g2 or --robust-temperatures")
+        return problem.replace(robust=None)
+    if args.robust_temperatures is None:
+        return problem
+    if not args.robust_temperatures.strip():
+        raise ValueError("--robust-temperatures: give at least one temperature (T1,T2,...)")
+    temps = tuple(temperature_of("--robust-temperatures", t.strip()) for t in args.robust_temperatures.split(","))
+    r = problem.robust or Robust(temperatures=temps)
+    robust = Robust(temps, r.box, r.problems, r.problem_files)
+    try:
+        check_robust(problem, robust)
+    except ProblemError as exc:
+        raise ValueError(f"--robust-temperatures: {str(exc).partition(': ')[2] or exc}") from None
+    return problem.replace(robust=robust)
+
+
 def cmd_design(args) -> Outcome:
     from .control.objectives import DesignSettings
     from .control.report import check_plot_directory, design_report
 
     if args.plots:
         check_plot_directory(args.plots)
-    problem = load_problem(_problem_path(args.problem))
+    if args.gains is not None:
+        return _gain_matrix_design(args)
+    problem = _robust_options(load_problem(_problem_path(args.problem)), args)
     try:
         settings = DesignSettings(objective=args.objective, law=args.law, n_modes=args.design_modes, alpha=args.alpha,
                                   max_time=args.max_time, targeted_modes=args.targeted_modes,
@@ -422,6 +460,25 @@ def cmd_design(args) -> Outcome:
         report_dict_extra["time_domain_core"] = core
     return Outcome({**report.to_dict(), **report_dict_extra},
                    report.text() + ("" if core == "kelvin-voigt" else f"\ntime-domain core: {core}"), failure)  # fmt: skip
+
+
+def _gain_matrix_design(args) -> Outcome:
+    """``design --gains``: the gain-matrix design of a [[patch]] problem (acld_opt.control.mimo)."""
+    from .control.mimo import mimo_report
+
+    given = {"--objective": args.objective != "h2", "--law": args.law != "displacement", "--plots": bool(args.plots),
+             "--robust-g2": args.robust_g2 is not None, "--robust-temperatures": args.robust_temperatures is not None}
+    bad = [k for k, v in given.items() if v]
+    if bad:
+        raise ValueError(f"{bad[0]}: not with --gains (a gain-matrix design is h2 with static feedback of the"
+                         " [[sensor]] outputs)")  # fmt: skip
+    problem = load_problem(_problem_path(args.problem))
+    if not problem.patches:
+        raise ProblemError("--gains: needs a problem with [[patch]] treatments (one strain input per patch)")
+    say = _Progress(args.quiet)
+    report = mimo_report(problem, args.gains, n_modes=args.design_modes or 4, alpha=args.alpha, progress=say)
+    # the problem's text, as the single-input design file: acld-opt export rebuilds the models from it
+    return Outcome({**report.to_dict(), **_problem_record(args.problem)}, report.text(), report.failure())
 
 
 def _problem_record(given) -> dict:
@@ -473,7 +530,7 @@ def _is_thesis_problem(problem) -> bool:
 
 
 def cmd_simulate(args) -> Outcome:
-    from .reproduce.plump import run_damper, seed_initial_condition
+    from .reproduce.plump import damper_plant, run_damper, seed_initial_condition
 
     if args.controller != "bang-bang":
         raise ValueError(f"--controller: only 'bang-bang' is available, got {args.controller!r}")
@@ -494,9 +551,14 @@ def cmd_simulate(args) -> Outcome:
     except ValueError as exc:
         raise ValueError(_as_options(str(exc))) from None
     out = result.to_dict()
+    # The damper's plant is a bare beam (refused above otherwise): no core, so no core model to choose;
+    # its size is that of the plant run_damper built (same problem, default Ritz functions).
+    out["n_states"] = int(damper_plant(problem)[0].A.shape[0])
+    out["time_domain_core"] = "none (bare beam with a bonded film)"
     units = out["envelope_units"]
     run_s = out["run_length_s"]
     lines = [f"{problem.name}: {out['label']}",
+             f"  plant: {out['n_states']} states, {out['time_domain_core']}",
              f"  v = -{args.vc:g} V sgn({out['sensor']}), "
              + (f"sampled at {rate:g} Hz" if rate else "continuous (event location)")
              + f", mode {args.mode} ({out['frequency_hz']:.4g} Hz), alpha = {out['moment_constant_N_m_per_V']:.3g} N m/V"]  # fmt: skip
@@ -647,6 +709,133 @@ def cmd_study(args):
     return Outcome(result, text)
 
 
+def _treatment_modes(text: str) -> tuple[tuple[int, ...], tuple[float, ...] | None]:
+    """--modes: ``1,2,3`` (equal weights) or ``1:0.5,2:0.3,3:0.2`` (mode:weight)."""
+    modes, weights = [], []
+    for part in text.split(","):
+        mode, sep, weight = part.strip().partition(":")
+        try:
+            modes.append(int(mode))
+            weights.append(float(weight) if sep else 1.0)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be modes like 1,2,3 or 1:0.5,2:0.5, got {text!r}") from None
+    if any(m < 1 or m > 20 for m in modes) or len(set(modes)) != len(modes):
+        raise argparse.ArgumentTypeError(f"modes must be distinct whole numbers in 1..20, got {text!r}")
+    if not all(math.isfinite(w) and w >= 0 for w in weights) or not sum(weights) > 0:
+        raise argparse.ArgumentTypeError(f"weights must be finite, >= 0 and not all zero, got {text!r}")
+    return tuple(modes), tuple(weights)
+
+
+def _treatment_vary(text: str) -> tuple[str, ...]:
+    from .control.treatment import QUANTITIES
+
+    parts = tuple(dict.fromkeys(p.strip() for p in text.split(",")))
+    bad = [p for p in parts if p not in QUANTITIES]
+    if bad or not parts:
+        raise argparse.ArgumentTypeError(f"choose from {', '.join(QUANTITIES)} (comma separated), got {text!r}")
+    return parts
+
+
+def _thickness_range(text: str) -> tuple[float, float]:
+    lo, sep, hi = text.partition(":")
+    try:
+        lo_v, hi_v = float(lo), float(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be MIN:MAX in m, e.g. 1e-4:5e-4, got {text!r}") from None
+    if not (sep and 0 < lo_v < hi_v <= 0.01 and math.isfinite(hi_v)):
+        raise argparse.ArgumentTypeError(f"must be MIN:MAX in m with 0 < MIN < MAX <= 0.01, got {text!r}")
+    return lo_v, hi_v
+
+
+def _treatment_grid(text: str) -> int:
+    value = _positive_int(text)
+    if not 3 <= value <= 61:
+        raise argparse.ArgumentTypeError(f"must be a whole number in [3, 61] (a check grid, not a search), got {value}")
+    return value
+
+
+def _fraction_below_quarter(text: str) -> float:
+    value = _positive_float(text)
+    if not value < 0.25:
+        raise argparse.ArgumentTypeError(f"must be a fraction of L in (0, 0.25), got {text}")
+    return value
+
+
+def _add_treatment_parser(subparsers) -> argparse.ArgumentParser:
+    """Add ``treatment`` (acld_opt.control.treatment) to the subcommands; returns its parser."""
+    p = subparsers.add_parser(
+        "treatment",
+        help="optimise the ACLD patches' positions, lengths and thicknesses (passive loss factors or co-design)",
+        description="Optimise the [[patch]] geometry of PROBLEM (start, length, core and constraining-layer"
+        " thickness) within bounds, a mass budget and the starting layout (patches in order, none overlapping,"
+        " each patch and gap at least --min-segment L): passive, the weighted modal loss factors (SLSQP, AD"
+        " gradients of the complex eigenvalues); codesign, the h2 of acld-opt design over geometry and gain"
+        " (gain inner by the Lyapunov-constrained NLP, certified by the LMI and simulated). Reports the start,"
+        " the optimum, full coverage and the bare beam, and checks the optimum against grid slices through it.",
+    )
+    _add_problem(p, "cantilever_two_patches")
+    p.add_argument("--objective", choices=("passive", "codesign"), default="passive",
+                   help="passive: weighted modal loss factors (default); codesign: closed-loop h2 with the gain")
+    p.add_argument("--modes", type=_treatment_modes, default=((1, 2, 3), None), metavar="M[:W],...",
+                   help="modes whose loss factors count, with optional weights (default 1,2,3, equal)")
+    p.add_argument("--vary", type=_treatment_vary, default=None, metavar="Q,...",
+                   help="design variables: start, length, core, constraining (default: all for passive, start,length"
+                        " for codesign)")
+    p.add_argument("--core-thickness", type=_thickness_range, default=None, metavar="MIN:MAX",
+                   help="bounds on every core thickness [m] (default 0.5..2 x each patch's)")
+    p.add_argument("--constraining-thickness", type=_thickness_range, default=None, metavar="MIN:MAX",
+                   help="bounds on every constraining-layer thickness [m] (default 0.5..2 x each patch's)")
+    p.add_argument("--mass-budget", type=_positive_float, default=None, metavar="KG",
+                   help="largest added mass of the treatment [kg] (default: the starting treatment's)")
+    p.add_argument("--min-segment", type=_fraction_below_quarter, default=0.02, metavar="FRACTION",
+                   help="shortest patch and bare gap as a fraction of L, below 0.25 (default 0.02)")
+    p.add_argument("--grid", type=_treatment_grid, default=None, metavar="N",
+                   help="points per axis of the check grid, 3..61 (default 9 passive, 3 codesign)")
+    p.add_argument("--design-modes", type=_int_up_to(MAX_DESIGN_MODES, "the NLP carries P as n^2 unknowns"),
+                   default=4, metavar="N", help="modes of the design model for codesign (default 4)")
+    p.add_argument("--n-modes", type=_int_up_to(N_MODES_LIMIT, "round-off in the Legendre basis"), default=None,
+                   metavar="N", help="Ritz functions per field and segment (default: the problem's, else converged)")
+    p.add_argument("--plots", default=None, metavar="DIR",
+                   help="write the objective over each grid slice (start x length, thicknesses), the optimum marked")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_output(p)
+    p.set_defaults(run=cmd_treatment)
+    return p
+
+
+def cmd_treatment(args) -> Outcome:
+    """``acld-opt treatment``: :func:`acld_opt.control.treatment.design_treatment` and its report."""
+    from .control.treatment import TreatmentSettings, check_plot_directory, design_treatment, write_plots
+
+    if args.plots:
+        check_plot_directory(args.plots)
+    problem = load_problem(_problem_path(args.problem, "cantilever_two_patches"))
+    codesign = args.objective == "codesign"
+    modes, weights = args.modes
+    try:
+        settings = TreatmentSettings(
+            objective=args.objective, modes=modes, weights=weights,
+            vary=args.vary or (("start", "length") if codesign else ("start", "length", "core", "constraining")),
+            core_bounds=args.core_thickness, constraining_bounds=args.constraining_thickness,
+            mass_budget=args.mass_budget, min_segment=args.min_segment,
+            grid=args.grid or (3 if codesign else 9), design_modes=args.design_modes)  # fmt: skip
+        result = design_treatment(problem, settings, progress=_Progress(args.quiet), n_modes=args.n_modes)
+    except ProblemError:
+        raise
+    except ValueError as exc:  # the settings' and the space's own checks: name the option
+        key, sep, rest = str(exc).partition(":")
+        option = {"mass_budget": "--mass-budget", "min_segment": "--min-segment", "vary": "--vary",
+                  "modes": "--modes", "core_bounds": "--core-thickness", "grid": "--grid",
+                  "constraining_bounds": "--constraining-thickness"}.get(key)  # fmt: skip
+        raise ValueError(f"{option}:{rest}" if sep and option else str(exc)) from None
+    text = result.text()
+    if args.plots:
+        Path(args.plots).mkdir(parents=True, exist_ok=True)
+        text += "\n" + "\n".join(f"plot: {p}" for p in write_plots(result, args.plots))
+    failure = None if result.success else f"treatment design failed: {result.status}"
+    return Outcome({**result.to_dict(), "problem": problem.name}, text, failure)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(
         prog="acld-opt",
@@ -701,7 +890,9 @@ def build_parser() -> argparse.ArgumentParser:
         "stability",
         help="critical gains of static feedback on the piezo strain",
         description="Critical gains (flutter or divergence) of eps = -K y with K = sigma G for 0 < G <= GAIN_MAX, "
-        "on the continuous-time model with the Kelvin-Voigt core (K signed as in the design command). "
+        "on the continuous-time model (K signed as in the design command): the Kelvin-Voigt core for a constant "
+        "core or a material with a reference frequency, else the material's internal-variable form (GHM, ADF or "
+        "Prony as given, or an ADF law fitted to a table or fractional law; the output says which and the state count). "
         "--sign printed is the thesis's eq 32 as printed (sigma = +1, eps = -G w); opposing is the sign that "
         "opposes deflection (sigma = sign(dw(L)/deps) = -1).",
     )
@@ -743,6 +934,15 @@ def build_parser() -> argparse.ArgumentParser:
     des.add_argument("--robust-g2", type=_positive_float, default=None, metavar="PCT",
                      help="robust h2 design: one gain set for the core's G2 at -PCT %%, nominal and +PCT %%"
                           " (one Lyapunov matrix each), the worst case minimised; static laws")  # fmt: skip
+    des.add_argument("--robust-temperatures", default=None, metavar="T1,T2,...",
+                     help="robust h2 design over these core temperatures (K, or with units: '0 degC,40 degC'; a core"
+                          " material with a shift law), besides the nominal plant; replaces the [robust] section's")  # fmt: skip
+    des.add_argument("--no-robust", action="store_true",
+                     help="ignore the problem's [robust] section: the nominal design only")  # fmt: skip
+    des.add_argument("--gains", choices=("decentralised", "full"), default=None,
+                     help="[[patch]] problems: a gain matrix u = -K y, one strain input per patch, the [[sensor]]"
+                          " outputs; decentralised (patch k fed by sensor k) or full, the other beside it"
+                          " (h2 objective; docs/design.md)")  # fmt: skip
     des.add_argument("--alpha", type=_nonnegative_float, default=0.0, metavar="A",
                      help="required decay margin [1/s]: the design and its certificate have A_cl + alpha I Hurwitz"
                           " (default 0)")  # fmt: skip
@@ -765,6 +965,8 @@ def build_parser() -> argparse.ArgumentParser:
         " full-order model with one sample of computation delay (stability, decay rate, h2 against the continuous"
         " design) and write it to --output DIR: controller.json, controller.py (a python-control StateSpace with dt),"
         " C (acld_controller.h/.c with acld_step(state, measurement) -> command around CasADi's generated code)."
+        " A gain-matrix design (design --gains) exports u = -K y: acld_step(state, measurement, command) writes"
+        " one command per patch; a design that did not succeed is refused."
         " Exits 3 when the sampled-data loop is unstable (the files are still written, marked).",
     )
     exp.add_argument("design", metavar="DESIGN.json", help="a file written by acld-opt design --output FILE")
@@ -822,6 +1024,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_output(simu)
     simu.set_defaults(run=cmd_simulate)
     _add_study_parser(sub)
+    _add_treatment_parser(sub)
 
     mat = sub.add_parser(
         "material",

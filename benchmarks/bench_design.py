@@ -18,8 +18,12 @@
    sweep that confirms it. Target: < 1 s and < 20x the sweep.
 5. Exported C controller (``acld-opt export --format c``): acld_step in a compiled driver against
    the exported controller.py's step. Target: >= 100x faster per step.
-6. The gain NLP (h2, displacement) on 4, 8, 14, 20 design modes, as ratios to the 4-mode time, with
-   the time to the first IPOPT iteration, the evaluations and IPOPT's own work. Target: 14 modes < 30 s.
+6. The gain NLP (h2, displacement) on 4, 8, 14, 20 design modes: the reduced-space NLP as ratios to
+   its 4-mode time, with the time to the first IPOPT iteration, the evaluations and IPOPT's own work,
+   beside the P-based NLP (the formulation before issue 12) on 4 and 8 modes in the same run.
+   Target: 14 modes < 30 s.
+7. PPF (4 design modes; target < 5 s) and order:2 (target: converges), each beside the P-based NLP;
+   a robust h2 design over 5 plants (G2 at 5 levels; target < 5x the nominal design's time).
 
     .venv/bin/python benchmarks/bench_design.py [--quick]
 
@@ -268,22 +272,22 @@ int main(void) {{ double x[ACLD_N_STATES] = {{0}}, y, s = 0; long i; clock_t t0 
 # 6. The gain NLP against the design model's size (acld_opt.control.design)
 # ----------------------------------------------------------------------------
 DESIGN_MODES = (4, 8, 14, 20)
+#: The P-based baseline (the pre-issue-12 formulation) is timed on these sizes only: it takes minutes beyond.
+BASELINE_MODES = (4, 8)
 
 
-def bench_design_modes(cap: float = 120.0) -> None:
-    """optimise_gains (default h2 / displacement) on 4, 8, 14, 20 design modes, as ratios to the 4-mode
-    time of this run, each size capped at ``cap`` s (settings.max_time; a capped size says so). Per IPOPT
-    start: the time to its first iteration (CasADi's derivative setup, expand included), the function and
-    derivative evaluations (CasADi's t_wall_nlp_*), and the rest: IPOPT's own work (the KKT factorisations;
-    the Lyapunov unknowns, n(n+1)/2 of them, make the Jacobian dense). Target (issue): 14 modes < 30 s."""
-    from acld_opt.control import design
-    from acld_opt.control.objectives import DesignSettings, design_plant
-
+def _table1(n_ritz: int | None = None):
     problem = load_problem(ROOT / "problems" / "thesis_table1.toml")
     # 20 design modes need more Ritz functions than the file's (14 oscillatory modes there)
-    problem = problem.replace(**{"discretisation.n_modes": 24})
-    starts = []
-    original = design.solve_ipopt
+    return problem if n_ritz is None else problem.replace(**{"discretisation.n_modes": n_ritz})
+
+
+def _timed_design(plant, st, reduced: bool):
+    """optimise_gains with the reduced-space NLP on or off (design.REDUCED_SPACE), per IPOPT start:
+    (solve s, s to the first iteration, CasADi evaluation s, iterations, status)."""
+    from acld_opt.control import design
+
+    starts, original, flag = [], design.solve_ipopt, design.REDUCED_SPACE
 
     def timed(opti, variable, **kw):
         t0, first, inner = time.perf_counter(), [], kw.get("progress")
@@ -296,35 +300,105 @@ def bench_design_modes(cap: float = 120.0) -> None:
 
         kw["progress"] = tick
         out = original(opti, variable, **kw)
-        st = out[1]
-        evals = sum(v for k, v in st.items() if k.startswith("t_wall_nlp_"))
-        starts.append((out[3], first[0] if first else float("nan"), evals, int(st.get("iter_count", -1)),
-                       st.get("return_status", "?")))  # fmt: skip
+        st_ = out[1]
+        evals = sum(v for k, v in st_.items() if k.startswith("t_wall_nlp_"))
+        starts.append((out[3], first[0] if first else float("nan"), evals, int(st_.get("iter_count", -1)),
+                       st_.get("return_status", "?")))  # fmt: skip
         return out
 
-    design.solve_ipopt = timed
-    rows = []
+    design.solve_ipopt, design.REDUCED_SPACE = timed, reduced
     try:
-        for n in DESIGN_MODES:
-            st = DesignSettings(n_modes=n, max_time=cap)
-            plant = design_plant(problem, st)
-            starts.clear()
-            t0 = time.perf_counter()
-            sol = design.optimise_gains(plant, st)
-            rows.append((n, plant.n, time.perf_counter() - t0, sol, list(starts)))
+        t0 = time.perf_counter()
+        sol = design.optimise_gains(plant, st)
+        return time.perf_counter() - t0, sol, starts
     finally:
-        design.solve_ipopt = original
-    base = rows[0][2]
-    print(f"Gain NLP (h2, displacement) against the design model's size; each capped at {cap:g} s; ratios to 4 modes:")
-    for n, states, t, sol, per in rows:
+        design.solve_ipopt, design.REDUCED_SPACE = original, flag
+
+
+def bench_design_modes(cap: float = 120.0) -> None:
+    """optimise_gains (default h2 / displacement) on 4, 8, 14, 20 design modes: the reduced-space NLP
+    (gains only, P and its adjoint by Bartels-Stewart) as ratios to its own 4-mode time, and against the
+    P-based NLP (Cholesky factor of P as unknowns, the formulation before issue 12) timed in this run on
+    4 and 8 modes, each capped at ``cap`` s. Per size: the time to the first IPOPT iteration (CasADi's
+    setup), the evaluations (CasADi's t_wall_nlp_*: the Lyapunov solves) and IPOPT's own work.
+    Target (issue 12): 14 modes < 30 s."""
+    from acld_opt.control.objectives import DesignSettings, design_plant
+
+    problem = _table1(24)
+    rows = []
+    for n in DESIGN_MODES:
+        st = DesignSettings(n_modes=n, max_time=cap)
+        plant = design_plant(problem, st)
+        new = _timed_design(plant, st, reduced=True)
+        old = _timed_design(plant, st, reduced=False) if n in BASELINE_MODES else None
+        rows.append((n, plant.n, new, old))
+    base = rows[0][2][0]
+    print(f"Gain NLP (h2, displacement) against the design model's size; reduced space, ratios to its 4-mode time;"
+          f" the P-based NLP (capped at {cap:g} s) beside it:")  # fmt: skip
+    for n, states, (t, sol, per), old in rows:
         setup = sum(x[1] for x in per if np.isfinite(x[1]))
         evals = sum(x[2] for x in per)
-        iters = sum(x[3] for x in per)
-        print(f"  {n:2d} modes ({states:2d} states, {states * (states + 1) // 2:4d} Lyapunov unknowns): {t:8.2f} s"
-              f" ({t / base:7.1f}x), {len(per)} starts, {iters} iterations; to the first iteration {setup:.2f} s,"
-              f" evaluations {evals:.2f} s, IPOPT itself {sum(x[0] for x in per) - setup - evals:.2f} s;"
-              f" {'ok' if sol.success else 'FAILED: ' + sol.status[:60]}"
-              + (f" (14-mode target < 30 s: {'PASS' if t < 30 and sol.success else 'FAIL'})" if n == 14 else ""))  # fmt: skip
+        line = (f"  {n:2d} modes ({states:2d} states): {t:7.2f} s ({t / base:5.1f}x), {len(per)} starts,"
+                f" {sum(x[3] for x in per)} iterations; to the first iteration {setup:.2f} s, evaluations {evals:.2f} s,"
+                f" IPOPT itself {max(sum(x[0] for x in per) - setup - evals, 0):.2f} s; K = {sol.K[0]:.6g} 1/m,"
+                f" h2 = {sol.objective:.6e} m^2 s {'ok' if sol.success else 'FAILED: ' + sol.status[:60]}")  # fmt: skip
+        if old is not None:
+            to, so, _ = old
+            agree = abs(so.objective - sol.objective) / so.objective
+            line += (f"; P-based {to:.2f} s ({'ok' if so.success else 'FAILED'}): speed-up {to / t:.0f}x,"
+                     f" h2 agrees to {agree:.1e}")  # fmt: skip
+        if n == 14:
+            line += f" (14-mode target < 30 s: {'PASS' if t < 30 and sol.success else 'FAIL'})"
+        print(line)
+
+
+# ----------------------------------------------------------------------------
+# 7. PPF, a robust design over 5 plants, order:2 (the other targets of issue 12)
+# ----------------------------------------------------------------------------
+def bench_compensators_and_robust() -> None:
+    """PPF (``--law ppf``, 4 design modes; target < 5 s) and order:2 (target: converges) through the
+    reduced-space compensator NLP, each beside the P-based NLP in this run; a robust design over 5
+    plants (G2 x 0.5, 0.75, 1, 1.25, 1.5; target < 5x the nominal design's time in this run)."""
+    from acld_opt.control import design
+    from acld_opt.control.compensators import optimise_compensator
+    from acld_opt.control.objectives import DesignSettings, design_plant
+
+    problem = _table1()
+
+    def compensator(law: str, reduced: bool):
+        flag, design.REDUCED_SPACE = design.REDUCED_SPACE, reduced
+        try:
+            st = DesignSettings(law=law)
+            plant = design_plant(problem, st)
+            t0 = time.perf_counter()
+            sol = optimise_compensator(plant, st)
+            return time.perf_counter() - t0, sol
+        finally:
+            design.REDUCED_SPACE = flag
+
+    for law, target in (("ppf", "< 5 s"), ("order:2", "converges")):
+        (t, sol), (to, so) = compensator(law, True), compensator(law, False)
+        ok = sol.success and (t < 5 if law == "ppf" else True)
+        print(f"{law} (4 design modes): reduced space {t:.2f} s, h2 {sol.objective:.6e} m^2 s"
+              f" ({'ok' if sol.success else 'FAILED'}: {sol.status[:90]}); P-based {to:.2f} s, h2 {so.objective:.6e}"
+              f" ({'ok' if so.success else 'FAILED'}: {so.status[:50]}); ratio {to / t:.1f}x"
+              f" (target {target}): {'PASS' if ok else 'FAIL'}")  # fmt: skip
+    st = DesignSettings()
+    g2 = problem.core.shear_modulus
+    levels = (0.5, 0.75, 1.0, 1.25, 1.5)
+    plants = [design_plant(problem.replace(**{"core.shear_modulus": g2 * f}), st) for f in levels]
+    t0 = time.perf_counter()
+    nominal = design.optimise_gains(plants[2], st)
+    t_nom = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol, per = design.optimise_robust(plants, st)
+    t_rob = time.perf_counter() - t0
+    ok = sol.success and t_rob < 5 * t_nom
+    active = sum(d["h2"] >= sol.objective * (1 - 1e-6) for d in per)
+    print(f"robust h2 over {len(plants)} plants (G2 x {', '.join(map(str, levels))}): {t_rob:.2f} s, K = {sol.K[0]:.6g} 1/m,"
+          f" worst h2 {sol.objective:.6e} m^2 s ({active} plant(s) active; {'ok' if sol.success else 'FAILED'});"
+          f" nominal design {t_nom:.2f} s (K = {nominal.K[0]:.6g}); ratio {t_rob / t_nom:.1f}x (target < 5x):"
+          f" {'PASS' if ok else 'FAIL'}")  # fmt: skip
 
 
 def main(argv=None) -> None:
@@ -335,6 +409,7 @@ def main(argv=None) -> None:
     bench_hinf()
     bench_export_c()
     bench_design_modes(cap=30.0 if "--quick" in argv else 120.0)
+    bench_compensators_and_robust()
 
 
 if __name__ == "__main__":

@@ -16,11 +16,23 @@ ROOT = Path(__file__).resolve().parent.parent
 NS = (4, 6, 8, 10, 12, 14, 16, 20)
 
 
+def _interior_patch():
+    """The thesis beam with one Table 1 patch over 20-70 mm, both layer ends free."""
+    import dataclasses
+
+    from acld_opt.problem.schema import Patch
+
+    t = load_problem(ROOT / "problems" / "thesis_table1.toml")
+    cl = dataclasses.replace(t.constraining_layer, root="free", tip="free")
+    bare = dataclasses.replace(t, name="thesis beam, patch 20-70 mm", core=None, constraining_layer=None)
+    return dataclasses.replace(bare, patches=(Patch(0.02, 0.07, t.core, cl),))
+
+
 def main() -> None:
     print("| problem | default n | " + " | ".join(f"n = {n}" for n in NS) + " |")
     print("|---|---|" + "---|" * len(NS))
-    for path in sorted((ROOT / "problems").glob("*.toml")):
-        p = load_problem(path)
+    problems = [load_problem(path) for path in sorted((ROOT / "problems").glob("*.toml"))] + [_interior_patch()]
+    for p in problems:
         ref = exact.natural_frequencies(p, 5)
         full = BeamModel.build(p, max(NS))
         cells = []

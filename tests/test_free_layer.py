@@ -150,8 +150,8 @@ def test_free_layer_problem_file_and_rules(tmp_path):
                  'density = "1.2 g/cm^3"\nloss_factor = 0.1\n')  # fmt: skip
     p = load_problem(f)
     assert p.free_layer.youngs_modulus == pytest.approx(2e9) and p.base.loss_factor == 0.001
-    with pytest.raises(ProblemError, match=r"\[free_layer\]"):
-        dataclasses.replace(load_problem("thesis_table1"), free_layer=p.free_layer).replace()
+    with pytest.raises(ProblemError, match=r"\[free_layer\]: not with an \[actuator\]"):
+        dataclasses.replace(load_problem("plump_steel"), free_layer=p.free_layer).replace()
     with pytest.raises(ProblemError, match=r"\[base\] loss_factor"):
         p.replace(**{"base.loss_factor": 5.0})
     with pytest.raises(ProblemError, match=r"\[free_layer\] loss_factor"):
@@ -197,3 +197,174 @@ def test_time_domain_models_refuse_a_constant_layer_loss():
     p = load_problem("thesis_table1").replace(**{"base.loss_factor": 0.01})
     with pytest.raises(ProblemError, match=r"\[base\] loss_factor"):
         state_space(build_model(p), ("strain", "point_force"))
+
+
+# -- 3. a free layer with a frequency-dependent material ([free_layer] material) -------------------
+def _material_layer(supports="clamped-free", **layer):
+    d = {"problem": {"name": "material free layer"},
+         "beam": {"length": "0.1 m", "width": "0.025 m", "supports": supports},
+         "base": {"thickness": f"{H3} m", "youngs_modulus": f"{E3} Pa", "density": "8000 kg/m^3"},
+         "free_layer": {"thickness": "1.25 mm", **layer}}  # fmt: skip
+    return problem_from_dict(d)
+
+
+@pytest.mark.parametrize("supports", ["clamped-free", "pinned-pinned"])
+def test_material_free_layer_nonlinear_modes_galerkin_against_exact(supports):
+    # The bundled sdll151 elastomer (a Young's modulus table, 1-1500 Hz) as a free layer: each mode
+    # with E*(omega_n) at its own frequency. Achieved: 1.8e-13 (eigenvalues), 3.5e-12 (loss factors)
+    # Galerkin (n = 20) against the exact NEP; bar 1e-6 as asked. The modulus is the table's at
+    # omega_n = sqrt(Re lambda_n) (to 6e-12 in both; bar 1e-9). Mode 1's loss factor differs from the
+    # nominal-modulus one by 1.2 % (clamped-free) and 0.4 % (pinned-pinned).
+    import warnings
+
+    from acld_opt.analysis.modal import nonlinear_modes
+
+    p = _material_layer(supports, material="sdll151-elastomer")
+    assert p.free_layer.frequency_dependent and p.free_layer.density == 1200.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the table ends at 1500 Hz: modes above hold its end value
+        gal = nonlinear_modes(build_model(p, 20), 5)
+        ref = exact.natural_frequencies(p, 5)
+        for res in (gal, ref):
+            assert res.converged.all()
+            E = p.free_layer.modulus(np.sqrt(res.eigenvalues.real))
+            assert np.max(np.abs(res.core_modulus / E - 1)) < 1e-9
+    np.testing.assert_allclose(gal.eigenvalues, ref.eigenvalues, rtol=1e-6)
+    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=1e-6)
+    # the modulus at the mode's own frequency is not the nominal one
+    nominal = modal_analysis(build_model(p, 20), 1).loss_factors[0]
+    assert abs(gal.loss_factors[0] / nominal - 1) > 1e-3
+
+
+def test_flat_table_free_layer_equals_the_constant_layer():
+    # A table whose rows are all 200 MPa, eta 0.5 is the constant Ef (1 + i etaf) at every frequency:
+    # the nonlinear eigenproblem must return the constant layer's modes (Galerkin achieved 0,
+    # exact 1.1e-15; bar 1e-12).
+    from acld_opt.analysis.modal import nonlinear_modes
+
+    flat = {"model": "table", "quantity": "young", "poisson_ratio": 0.45, "frequency": ["1 Hz", "10 kHz"],
+            "storage": ["200 MPa", "200 MPa"], "loss_factor": [0.5, 0.5]}  # fmt: skip
+    table = _material_layer(modulus=flat, density="1200 kg/m^3")
+    const = _material_layer(youngs_modulus="200 MPa", loss_factor=0.5, density="1200 kg/m^3")
+    assert table.free_layer.frequency_dependent and not const.free_layer.frequency_dependent
+    b = nonlinear_modes(build_model(table, 16), 5)
+    assert b.converged.all()
+    np.testing.assert_allclose(b.eigenvalues, modal_analysis(build_model(const, 16), 5).eigenvalues, rtol=1e-12)
+    eb = exact.natural_frequencies(table, 4)
+    assert eb.converged.all()
+    np.testing.assert_allclose(eb.eigenvalues, exact.natural_frequencies(const, 4).eigenvalues, rtol=1e-12)
+
+
+def test_material_free_layer_direct_frf_against_exact():
+    # K_free scaled by E*(omega)/Ef at every frequency against the exact harmonic solution with the
+    # composite D at E*(omega): achieved 1e-13; bar 1e-11.
+    from acld_opt.analysis.frf import frf_response
+
+    p = _material_layer(material="sdll151-elastomer")
+    r = frf_response(p, np.linspace(5.0, 1400.0, 60), n_modes=16, reference_points=6)
+    assert r.reference_frequencies_hz.size == 6 and r.reference_error < 1e-11
+
+
+def test_material_free_layer_rules():
+    assert _material_layer(material="deltane-350", poisson_ratio=0.49).free_layer.modulus(100.0) == pytest.approx(
+        2 * 1.49 * _material_layer(material="deltane-350", poisson_ratio=0.49).free_layer.material.shear_modulus(100.0))
+    with pytest.raises(ProblemError, match=r"\[free_layer\] poisson_ratio: required with material 'deltane-350'"):
+        _material_layer(material="deltane-350")
+    with pytest.raises(ProblemError, match=r"\[free_layer\] poisson_ratio: only with a shear-modulus material"):
+        _material_layer(material="sdll151-elastomer", poisson_ratio=0.3)
+    with pytest.raises(ProblemError, match=r"\[free_layer\] youngs_modulus: not with a material"):
+        _material_layer(material="sdll151-elastomer", youngs_modulus="1 GPa")
+    with pytest.raises(ProblemError, match=r"\[free_layer\] temperature: needs a material"):
+        _material_layer(youngs_modulus="1 GPa", loss_factor=0.1, density=1000, temperature=300)
+    with pytest.raises(ProblemError, match=r"\[free_layer\] density: missing"):
+        _material_layer(modulus={"model": "constant", "storage": "1 GPa", "loss_factor": 0.1})
+
+
+# -- 4. a free layer under a constrained layer ------------------------------------------------------
+def _treated_with_free_layer(supports="clamped-free", nu=None, shear_modulus="0.35 MPa", loss_factor=1.5,
+                             layer=("1.25 mm", "2 GPa", 0.3), **cl):  # fmt: skip
+    """The thesis beam with a free layer (thickness, Ef, etaf) on the base's other face."""
+    import copy
+    import tomllib
+    from pathlib import Path
+
+    d = tomllib.loads((Path(__file__).resolve().parent.parent / "problems" / "thesis_table1.toml").read_text())
+    d = copy.deepcopy(d)
+    d["core"].update(shear_modulus=shear_modulus, loss_factor=loss_factor)
+    if nu is not None:
+        d["core"]["poisson_ratio"] = nu
+    d["free_layer"] = {"thickness": layer[0], "youngs_modulus": layer[1], "density": "1200 kg/m^3",
+                       "loss_factor": layer[2]}  # fmt: skip
+    if supports != "clamped-free":
+        d["beam"]["supports"] = supports
+        d.pop("excitation")
+        if supports == "pinned-pinned":
+            cl = {"root": "free", "tip": "free"}
+    d["constraining_layer"].update(cl)
+    return problem_from_dict(d)
+
+
+@pytest.mark.parametrize("supports,nu,cl", [("clamped-free", None, {}), ("clamped-free", 0.45, {"root": "free", "tip": "tied"}),
+                                            ("pinned-pinned", None, {}), ("clamped-clamped", 0.45, {})])  # fmt: skip
+def test_free_layer_under_a_constrained_layer_galerkin_against_exact(supports, nu, cl):
+    # The free layer on the base's other face (z < 0) of an ACLD beam, with a shear-only or a
+    # Young's core (E2 = 2.9 G2, G2 = 20 MPa). Achieved (n = 20) at most 4e-10 (frequencies and
+    # loss factors); bar 1e-6. The layer moves the loss factors by 8 % to 900 % (at least 8 %:
+    # clamped-free, shear-only core), far beyond the bar.
+    p = _treated_with_free_layer(supports, nu, "20 MPa" if nu else "0.35 MPa", 0.5 if nu else 1.5, **cl)
+    gal = modal_analysis(build_model(p, 20), 5)
+    ref = exact.natural_frequencies(p, 5)
+    np.testing.assert_allclose(gal.frequencies_hz, ref.frequencies_hz, rtol=1e-6)
+    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=1e-6)
+    thin = p.replace(**{"free_layer.youngs_modulus": 1e3, "free_layer.thickness": 1e-7, "free_layer.loss_factor": 0.0})
+    assert np.min(np.abs(ref.loss_factors / exact.natural_frequencies(thin, 5).loss_factors - 1)) > 0.05
+
+
+def test_free_layer_under_a_stiff_core_approaches_the_bonded_four_layer_beam():
+    # Static dw(L)/d eps with a shear-only core: the departure from the perfectly bonded beam is
+    # 1/G2 (5.75e-4 at 2 GPa, 5.75e-5 at 20 GPa), so the Richardson extrapolation c(20) + (c(20) -
+    # c(2))/9 is the bonded limit. Closed form: strain e0 - z w'' in layer, piezo (z = h), base
+    # (z = 0), free layer (z = -(h3 + hf)/2); N = M = 0 give w'' (as in tests/test_core_stiffness.py).
+    # Achieved: 2.4e-11 from the closed form; bar 3e-10. The same layer on the core's side
+    # (z = +(h3 + hf)/2) would give a closed form 24 % away, the layer left out 110 %.
+    def c(G):
+        return exact.tip_strain_sensitivity(_treated_with_free_layer(shear_modulus=G, loss_factor=0.0,
+                                                                     layer=("1.25 mm", "70 GPa", 0.0)))  # fmt: skip
+
+    p = _treated_with_free_layer(layer=("1.25 mm", "70 GPa", 0.0))
+    b, core, cl, fl = p.base, p.core, p.constraining_layer, p.free_layer
+
+    def bonded(zf):
+        h = core.thickness + (cl.thickness + b.thickness) / 2
+        K = np.array([cl.youngs_modulus * cl.thickness, b.youngs_modulus * b.thickness, fl.youngs_modulus * fl.thickness])
+        z = np.array([h, 0.0, zf])
+        own = (cl.youngs_modulus * cl.thickness**3 + b.youngs_modulus * b.thickness**3
+               + fl.youngs_modulus * fl.thickness**3) / 12  # fmt: skip
+        _, curvature = np.linalg.solve([[K.sum(), -K @ z], [-K @ z, K @ z**2 + own]], [K[0], -K[0] * h])
+        return curvature * p.beam.length**2 / 2
+
+    c2, c20 = c(2e9), c(2e10)
+    limit = c20 + (c20 - c2) / 9
+    d = (b.thickness + fl.thickness) / 2
+    assert abs(limit / bonded(-d) - 1) < 3e-10
+    assert abs(bonded(d) / bonded(-d) - 1) > 0.2
+    # Galerkin statics with the layer (n = 40) against the exact at 20 GPa: achieved 2e-11, bar 2e-10
+    q20 = _treated_with_free_layer(shear_modulus="20 GPa", loss_factor=0.0, layer=("1.25 mm", "70 GPa", 0.0))
+    m = build_model(q20, 40)
+    q = np.linalg.solve(m.stiffness, m.input_matrix(("strain",))[:, 0])
+    assert abs(m.field_rows("w", q20.beam.length)[0] @ q / c20 - 1) < 2e-10
+
+
+def test_free_layer_under_a_core_refuses_a_material():
+    with pytest.raises(ProblemError, match=r"\[free_layer\] material: a free layer under a \[core\]"):
+        load_problem("thesis_table1").replace(free_layer=_material_layer(material="sdll151-elastomer").free_layer)
+
+
+def test_free_layer_under_a_core_direct_frf_against_exact():
+    # A Young's core (Kelvin-Voigt, as the thesis file's) with a lossy free layer under the base:
+    # the direct frequency response against the exact harmonic solution, achieved 1.8e-13; bar 2e-12.
+    from acld_opt.analysis.frf import frf_response
+
+    p = _treated_with_free_layer(nu=0.45, shear_modulus="20 MPa", loss_factor=0.5)
+    r = frf_response(p, np.linspace(10.0, 3000.0, 40), n_modes=20, reference_points=6)
+    assert r.reference_error < 2e-12

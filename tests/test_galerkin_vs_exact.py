@@ -1,6 +1,7 @@
 """One problem, many methods: the Ritz-Galerkin model against the exact transfer-matrix
 solution (which shares no code with it), on every bundled problem and end condition."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ from acld_opt.analysis.modal import modal_analysis
 from acld_opt.physics import exact
 from acld_opt.physics.model import build_model
 from acld_opt.physics.statespace import state_space
+from acld_opt.problem.schema import Patch
 
 PROBLEMS = Path(__file__).resolve().parent.parent / "problems"
 THESIS = load_problem(PROBLEMS / "thesis_table1.toml")
@@ -28,8 +30,29 @@ END_CONDITIONS = {
     "tip-mass-root-clamped-tip-free": (CLD, {"constraining_layer.root": "clamped", "constraining_layer.tip": "free"}),
     "axial-inertia": (THESIS, {"discretisation.axial_inertia": True}),
 }
+
+
+def _patches(supports, *spans):
+    """The thesis beam with Table 1 patches over ``spans`` = (start, end, root, tip) [m]."""
+    beam = dataclasses.replace(THESIS.beam, supports=supports)
+    bare = dataclasses.replace(THESIS, beam=beam, core=None, constraining_layer=None)
+    cl = THESIS.constraining_layer
+    return dataclasses.replace(bare, patches=tuple(
+        Patch(a, b, THESIS.core, dataclasses.replace(cl, root=r, tip=t)) for a, b, r, t in spans))  # fmt: skip
+
+
+# Partial treatments (issue 11: one interior patch, two patches, a patch clamped at the wall; and the
+# other supports): segments with junctions in the exact solution, a piecewise basis in Galerkin.
+PATCHES = {
+    "patch-interior": _patches("clamped-free", (0.02, 0.07, "free", "free")),
+    "patch-clamped-at-wall": _patches("clamped-free", (0.0, 0.04, "clamped", "free")),
+    "patch-tied-at-tip": _patches("clamped-free", (0.06, 0.1, "free", "tied")),
+    "patches-pinned-pinned": _patches("pinned-pinned", (0.01, 0.04, "free", "free"), (0.06, 0.09, "free", "free")),
+    "patches-clamped-clamped": _patches("clamped-clamped", (0.0, 0.03, "clamped", "free"), (0.07, 0.1, "free", "tied")),
+}
 CASES = {p.stem: load_problem(p) for p in sorted(PROBLEMS.glob("*.toml"))}
 CASES.update({name: base.replace(**change) for name, (base, change) in END_CONDITIONS.items()})
+CASES.update(PATCHES)
 
 
 #: Per case, (frequencies, loss factors): max relative error of the first five modes at the default
@@ -52,6 +75,12 @@ ACHIEVED = {
     "clamped-clamped-free-free": (2.3e-10, 1.6e-9),
     "tip-mass-root-clamped-tip-free": (3.9e-10, 2.8e-9),
     "axial-inertia": (5.3e-9, 3.1e-9),
+    "cantilever_two_patches": (7.3e-11, 8.2e-10),
+    "patch-interior": (1.1e-10, 1.9e-9),
+    "patch-clamped-at-wall": (1.3e-9, 9.2e-9),
+    "patch-tied-at-tip": (1.4e-9, 1.3e-8),
+    "patches-pinned-pinned": (1.1e-12, 1.5e-11),
+    "patches-clamped-clamped": (7.5e-11, 1.8e-9),
 }
 
 

@@ -67,7 +67,7 @@ def same_numbers(a, b, rel=1e-9):
         return isinstance(b, dict) and set(a) == set(b) and all(same_numbers(a[k], b[k], rel) for k in a)
     if isinstance(a, list):
         return isinstance(b, list) and len(a) == len(b) and all(same_numbers(x, y, rel) for x, y in zip(a, b))
-    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str):
+    if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str) or a is None or b is None:
         return a == b
     return math.isclose(a, b, rel_tol=rel, abs_tol=1e-300)
 
@@ -274,3 +274,155 @@ def test_05_key_numbers(runs):
     assert all(b < a for a, b in zip(w["mode1_hz"], w["mode1_hz"][1:]))  # warming softens the core
     peak = int(np.argmax(w["mode1_loss_factor"]))
     assert 0 < peak < len(w["mode1_loss_factor"]) - 1  # the loss factor passes through a maximum
+
+
+# ---------------------------------------------------------------------------
+# 07: controllers that get deployed
+# ---------------------------------------------------------------------------
+def _h2_closed(A, b, cz, e, r):
+    """b^T P b with A^T P + P A + cz^T cz + r e^T e = 0 (scipy), or inf for an unstable loop."""
+    import scipy.linalg as sla
+
+    if np.max(np.linalg.eigvals(A).real) >= 0:
+        return math.inf
+    return float(b @ sla.solve_continuous_lyapunov(A.T, -(np.outer(cz, cz) + r * np.outer(e, e))) @ b)
+
+
+def _loop(plant, c):
+    """The design plant closed by xc' = A xc + B y, eps = C xc + D y, y = C_y z, written out here."""
+    Ac, Bc, Cc, Dc = (np.atleast_2d(np.array(c[k], dtype=float)) for k in ("A", "B", "C", "D"))
+    k = 0 if Ac.size == 0 else Ac.shape[0]
+    Cy = plant.C_y
+    Ac, Bc, Cc = Ac.reshape(k, k), Bc.reshape(k, Cy.shape[0]), Cc.reshape(1, k)
+    A = np.block([[plant.A + plant.b_u[:, None] @ Dc @ Cy, plant.b_u[:, None] @ Cc], [Bc @ Cy, Ac]])
+    return A, np.r_[plant.b_d, np.zeros(k)], np.r_[plant.c_z, np.zeros(k)], np.r_[(Dc @ Cy).ravel(), Cc.ravel()]
+
+
+# ---------------------------------------------------------------------------
+# 06: designing the treatment (acld_opt.control.treatment)
+# ---------------------------------------------------------------------------
+def test_06_key_numbers(runs):
+    """The optima's loss factors against fresh models built here from the reported geometry (another
+    coordinate scaling, no with_parameters), the map not beating the one-patch optimum, the masses by
+    hand, and the co-design's h2 recomputed by a Lyapunov solve on a fresh design plant."""
+    from acld_opt.control import treatment as tr
+    from acld_opt.control.objectives import DesignSettings, design_plant, h2_cost
+    from acld_opt.physics.eigen import complex_modes
+    from acld_opt.physics.model import build_model
+
+    _, key, _ = runs("06_patch_design")
+    two = load_problem(PROBLEMS / "cantilever_two_patches.toml")
+    one = two.replace(patches=(two.patches[1],))
+
+    def fresh_eta(problem, n_modes=None):
+        m = build_model(problem, n_modes)
+        lam, _ = complex_modes(m.matrices["M"], m.complex_stiffness(), 3)
+        return lam.imag / lam.real
+
+    o = key["one_patch"]
+    pa = one.patches[0]
+    moved = one.replace(patches=(type(pa)(o["start"], o["start"] + o["length"], pa.core, pa.constraining_layer),))
+    eta = fresh_eta(moved, 10)
+    # A fresh build picks per-segment degrees for the reported geometry (physics.piecewise.segment_deficit);
+    # the notebook's optimiser kept those of its start, so the two differ by the discretisation error at
+    # n = 10 (achieved 7.6e-8 here, 2.1e-7 for the two patches below); bar 2e-6.
+    assert o["success"] and np.allclose(o["loss_factors"], eta, rtol=2e-6, atol=0)
+    assert o["objective"] == pytest.approx(eta.mean(), rel=2e-6)
+    assert key["map_max_mean_eta"] <= o["objective"] * (1 + 1e-9)  # every map point is feasible
+    t = key["two_patches"]
+    space = tr.design_space(two, tr.TreatmentSettings())
+    assert t["success"] and t["grid_passed"]
+    assert np.allclose(t["loss_factors"], fresh_eta(space.problem_at(np.array(t["x"])), 10), rtol=2e-6, atol=0)
+    # masses: b sum L_k (rho1 h1 + rho2 h2), 8000 kg/m^3 every layer; full coverage 0.1 m of 0.875 mm
+    x = dict(zip([f"{q}_{k}" for k, q in space.variables], t["x"]))
+    by_hand = 0.025 * 8000 * (x["length_1"] * (x["core_1"] + x["constraining_1"])
+                              + x["length_2"] * (x["core_2"] + x["constraining_2"]))  # fmt: skip
+    assert t["mass"] == pytest.approx(by_hand, rel=1e-12) and by_hand <= 0.025 * 0.06 * 8000 * 0.875e-3 * (1 + 1e-9)
+    assert t["full_coverage_mass"] == pytest.approx(0.025 * 0.1 * 8000 * 0.875e-3, rel=1e-12)
+    assert t["objective"] < np.mean(t["full_coverage_loss_factors"])
+    c = key["codesign"]
+    assert c["success"] and c["certified"] and c["h2"] < c["h2_start"]
+    cspace = tr.design_space(two, tr.TreatmentSettings(objective="codesign", vary=("start",)))
+    settings = DesignSettings(control_weight=c["control_weight"])
+    plant = design_plant(cspace.problem_at(np.array(c["x"])), settings)
+    K = np.array([c["K"]])
+    assert np.max(np.linalg.eigvals(plant.closed_loop(K)).real) < 0
+    # stored to 7 digits (K, r and h2; h2 is stationary in K); this plant is a fresh build: 3e-7
+    assert h2_cost(plant, K, c["control_weight"]) == pytest.approx(c["h2"], rel=3e-7)
+
+
+def test_07_key_numbers(runs):
+    import tomllib
+
+    import scipy.linalg as sla
+
+    from acld_opt.control.objectives import DesignSettings, _weight, design_plant
+    from acld_opt.problem import problem_from_dict
+
+    key = runs("07_deployable_controllers")[1]
+    # 1. Each structure's h2 from its stored matrices on a loop assembled here.
+    laws = {"static": DesignSettings(), "ppf": DesignSettings(law="ppf", targeted_modes=2),
+            "ppf1": DesignSettings(law="ppf", targeted_modes=1), "rolloff": DesignSettings(law="rolloff", rolloff_order=1)}
+    plant = design_plant(THESIS, laws["static"])
+    r = _weight(plant, laws["static"])
+    assert key["r"] == pytest.approx(r, rel=1e-12)
+    for name, st in laws.items():
+        assert key["h2"][name] == pytest.approx(_h2_closed(*_loop(design_plant(THESIS, st), key["controllers"][name]), r), rel=1e-9)
+    assert key["static_K"][0] == pytest.approx(-31.16, abs=5e-3)  # docs/design.md: K = -31.16 1/m
+    # LQR and LQG from scipy's Riccati equations (not python-control): the regulator and the Kalman filter
+    A, b, bd, cz = plant.A, plant.b_u, plant.b_d, plant.c_z
+    X = sla.solve_continuous_are(A, b[:, None], np.outer(cz, cz), np.array([[r]]))
+    K = (b @ X) / r
+    assert key["lqr_h2"] == pytest.approx(float(bd @ X @ bd), rel=1e-8)
+    rn = (0.01 * abs(cz @ np.linalg.solve(-A, bd))) ** 2  # 1 % of the static tip deflection (baselines.lqg_baseline)
+    Y = sla.solve_continuous_are(A.T, cz[:, None], np.outer(bd, bd), np.array([[rn]]))
+    L = Y @ cz / rn
+    n = plant.n
+    Acl = np.block([[A, -np.outer(b, K)], [np.outer(L, cz), A - np.outer(b, K) - np.outer(L, cz)]])
+    lqg = _h2_closed(Acl, np.r_[bd, np.zeros(n)], np.r_[cz, np.zeros(n)], np.r_[np.zeros(n), -K], r)
+    assert key["h2"]["lqg"] == pytest.approx(lqg, rel=1e-7)
+    assert all(key["lqr_h2"] <= v for v in key["h2"].values())  # the full-state bound
+    # 2. The robust design: each plant's h2 at the stored gains, the minimax against the nominal design.
+    data = tomllib.loads((ROOT / "studies" / "problems" / "thesis_deltane_wlf.toml").read_text(encoding="utf-8"))
+    data["core"]["reference_frequency"] = "2515.6 rad/s"
+    data["excitation"] = {"kind": "tip-force", "amplitude": "15.14 N", "frequency": "100 rad/s"}
+    hot = problem_from_dict(data)
+    rob = key["robust"]
+    st = laws["static"]
+    for row in rob["plants"]:
+        pl = design_plant(hot.replace(**{"core.temperature": row["temperature_k"]}), st)
+        rw = _weight(pl, st)
+        for K_, h in ((rob["K"], row["h2"]), (rob["nominal_K"], row["nominal_design_h2"])):
+            assert h == pytest.approx(_h2_closed(*_loop(pl, {"A": [], "B": [], "C": [[]], "D": [[-K_[0]]]}), rw), rel=1e-9)
+    assert [p["temperature_k"] for p in rob["plants"]] == pytest.approx([273.15, 293.15, 313.15])
+    worst_r, worst_n = max(p["h2"] for p in rob["plants"]), max(p["nominal_design_h2"] for p in rob["plants"])
+    assert rob["objective"] == pytest.approx(worst_r, rel=1e-12) and worst_r <= worst_n * (1 + 1e-9)
+    nominal_row = rob["plants"][1]
+    assert nominal_row["nominal_design_h2"] <= nominal_row["h2"] * (1 + 1e-9)  # the 20 degC optimum, there
+    # 3. The sampled loop of the static gain: the one-step map from expm of [[A, b], [0, 0]] T, built here.
+    ss = plant.ss
+    Cy, Dy, _ = ss.output("sensor_displacement")
+    Cy, Dy = np.asarray(Cy).ravel(), float(np.atleast_1d(Dy)[0])
+    D = -key["static_K"][0]
+    for rate in (1000.0, 10000.0):
+        N = ss.A.shape[0]
+        E = sla.expm(np.block([[ss.A, ss.B[:, :1]], [np.zeros((1, N + 1))]]) / rate)
+        Phi, Gam = E[:N, :N], E[:N, N]
+        M = np.block([[Phi, Gam[:, None]], [D * Cy[None, :], np.array([[D * Dy]])]])  # r[k+1] = D y[k], one sample late
+        rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+        got = key["sampled"][f"static@{rate:g}"]
+        assert got["spectral_radius"] == pytest.approx(rho, rel=1e-8) and got["stable"] == (rho < 1)
+    assert key["sampled"]["ppf1@1000"]["stable"] and key["sampled"]["ppf1@10000"]["stable"]
+    # 4. The circle criterion against a dense sweep of Re(1 + K C (jw I - A)^-1 b), and its gain scale.
+    sat = key["saturation"]
+    k = np.array(key["static_K"]) @ plant.C_y
+    w = np.r_[np.geomspace(10, 1e6, 20001), np.abs(np.linalg.eigvals(A).imag)]
+    re = np.array([(k @ np.linalg.solve(1j * x * np.eye(n) - A, b)).real for x in w])
+    assert sat["min_real"] == pytest.approx(1 + re.min(), rel=1e-4) and sat["min_real"] <= 1 + re.min()
+    assert sat["verdict"] == "does not hold" and sat["half_scale_verdict"] == "holds"
+    assert sat["gain_scale_limit"] == pytest.approx(1 / -re.min(), rel=1e-4)  # 1 + s Re L > 0 for s below it
+    assert sat["simulated_decays"]
+    # the simulator's linear steady tip against the frequency response at twice the largest load
+    zl = cz @ np.linalg.solve(1j * plant.omega_d * np.eye(n) - plant.closed_loop(np.array(key["static_K"])), bd)
+    assert sat["tips"]["linear"] == pytest.approx(abs(zl) * 2 * sat["max_load"] / plant.load_amplitude, rel=2e-3)
+    assert sat["tips"]["saturated"] > sat["tips"]["linear"]

@@ -208,3 +208,86 @@ def test_design_plant_takes_or_fits_an_internal_variable_core():
         plant = design_plant(p, DesignSettings(), model=build_model(p, 8))
         assert says in plant.ss.core_description
         assert np.linalg.eigvals(plant.A).real.max() < 0
+
+
+# --------------------------------------------------------------------------
+# design model: the relaxation modes condensed (acld_opt.physics.reduce, docs/materials.md section 8.3)
+# --------------------------------------------------------------------------
+ADF_CORE = {"model": "adf", "static_modulus": "0.3 MPa", "delta": [2.0, 10.0], "frequency": ["300 rad/s", "1e4 rad/s"]}
+DESIGN_OUTPUTS = ("sensor_displacement", "sensor_velocity", "tip_slope_rate")
+
+
+def _response(A, B, C, D, omega):
+    return np.array([C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D for w in omega])
+
+
+@pytest.mark.parametrize("core", [{"modulus": ADF_CORE}, {"material": "deltane-350"}], ids=["adf2", "deltane"])
+def test_condensed_relaxation_modes_keep_the_band_and_the_static_response(core):
+    """The design model (4 modes, truncated) with the slow relaxation modes condensed against the
+    full augmented model (linear solves on its A, no reduction) and against the reduction that keeps
+    every relaxation mode: 1000 frequencies from omega_1/10 to omega_4 and omega = 0, both inputs."""
+    from acld_opt.analysis.material_fit import time_domain_state_space
+    from acld_opt.physics.reduce import modal_reduction
+
+    ss, _ = time_domain_state_space(build_model(problem(**core), 8), ("strain", "point_force"))
+    keep = modal_reduction(ss, 4, DESIGN_OUTPUTS, method="truncate", relaxation="keep")
+    cond = modal_reduction(ss, 4, DESIGN_OUTPUTS, method="truncate")
+    assert cond.n_states <= 2 * 4 + 6 < keep.n_states  # 13 and 14 against 24 and 25 kept
+    assert np.allclose(cond.frequencies_hz, keep.frequencies_hz, rtol=1e-12, atol=0)
+    assert np.linalg.eigvals(cond.A).real.max() < 0
+    w1, w4 = 2 * math.pi * keep.frequencies_hz[[0, -1]]
+    omega = np.r_[0.0, np.geomspace(w1 / 10, w4, 1000)]
+    for name in DESIGN_OUTPUTS:
+        C, D, _ = ss.output(name)
+        full = _response(ss.A, ss.B, C, D, omega)
+        hk, hc = (_response(r.A, r.B, *r.output(name), omega) for r in (keep, cond))
+        assert np.all(cond.output(name)[1] == 0)  # no feedthrough
+        peak = np.abs(full[1:]).max(axis=0)
+        err_full = np.max(np.abs(hc[1:] - full[1:]) / peak)
+        err_keep = np.max(np.abs(hc[1:] - hk[1:]) / peak)
+        print(f"{name}: {cond.n_states} states; condensed against full {err_full:.2e}, against kept {err_keep:.2e}"
+              f" (of the peak); kept against full {np.max(np.abs(hk[1:] - full[1:]) / peak):.2e}")
+        # against full: the truncated fast modes' error, as with the Kelvin-Voigt core (achieved 4.8e-4 / 7.8e-4,
+        # 1.5e-2 / 2.1e-2, 2.8e-2 / 0.29 of the peak for displacement, velocity, slope rate, adf2 / deltane);
+        # the condensation adds 1.6e-6 / 4e-6, 6.9e-6 / 4.9e-5, 3.8e-5 / 2.5e-3 of the peak
+        assert err_keep < 1e-2
+        if name == "sensor_displacement":
+            assert err_full < 5e-3
+            pointwise = np.abs(hc[1:] - hk[1:]) / np.maximum(np.abs(hk[1:]), 1e-3 * np.abs(hk[1:]).max(axis=0))
+            assert pointwise.max() < 1e-2  # achieved 1.5e-3 (adf2), 3.4e-3 (deltane)
+            assert np.max(np.abs(hc[0] / hk[0] - 1)) < 1e-10  # static response: moment matched (achieved 4e-14)
+    # Under feedback (K = -20 1/m on w(L), near the h2 design's gain) the closed-loop first mode
+    c_full = ss.output("sensor_displacement")[0]
+    lam_full = np.linalg.eigvals(ss.A - np.outer(ss.B[:, 0], -20.0 * c_full))
+    firsts = []
+    for r in (keep, cond):
+        lam = np.linalg.eigvals(r.A - np.outer(r.B[:, 0], -20.0 * r.output("sensor_displacement")[0]))
+        firsts.append(lam[lam.imag > 0][np.argmin(np.abs(lam[lam.imag > 0]))])
+        near = lam_full[np.argmin(np.abs(lam_full - firsts[-1]))]
+        print(f"  {r.n_states} states: first closed-loop mode {firsts[-1]:.6g} (full model {near:.6g})")
+        assert abs(firsts[-1] / near - 1) < 2e-2  # 4 modes truncated: achieved 8.8e-3 (adf2), 7.7e-3 (deltane)
+    assert abs(firsts[1] / firsts[0] - 1) < 5e-4  # condensed against kept: achieved 1.8e-5, 5.4e-5
+
+
+def test_nonlinear_modes_with_a_lossy_base_against_exact():
+    """``nonlinear_modes`` iterates on the pencil condensed onto the inertial coordinates; with a lossy
+    base (complex K0) it keeps the whole pencil and condenses only the storage pencil of the
+    modal-strain-energy estimate. Against the exact transfer-matrix solution (deltane-350 core,
+    [base] loss_factor = 0.05, 24 functions per field) and self-consistent to 1e-10."""
+    from acld_opt.analysis.modal import nonlinear_modes
+    from acld_opt.physics import exact
+
+    data = copy.deepcopy(THESIS)
+    data["core"] = {"thickness": "0.25 mm", "density": "1000 kg/m^3", "material": "deltane-350"}
+    data["base"]["loss_factor"] = 0.05
+    p = problem_from_dict(data)
+    model = build_model(p, 24)
+    assert model.has_layer_loss
+    gal, ref = nonlinear_modes(model, 5), exact.natural_frequencies(p, 5)
+    assert gal.converged.all() and ref.converged.all()
+    err = np.max(np.abs(gal.eigenvalues / ref.eigenvalues - 1))
+    print(f"lossy base: Galerkin against exact {err:.1e}, residual {gal.residuals.max():.1e}")
+    assert err < 1e-12 and gal.residuals.max() <= 1e-10  # achieved 7.4e-14, 5.5e-15
+    G = p.core.material.shear_modulus(np.sqrt(gal.eigenvalues.real), p.core.temperature)
+    assert np.max(np.abs(gal.core_modulus / G - 1)) < 1e-10
+    assert np.all(gal.mse_loss_factors > 0) and np.all(np.abs(gal.mse_loss_factors / gal.loss_factors - 1) < 0.6)

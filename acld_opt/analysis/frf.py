@@ -6,7 +6,9 @@ the tip of a clamped-free beam, midspan otherwise); the output a transverse disp
 response is a receptance [m/N]. The exact transfer-matrix solution
 (:func:`acld_opt.physics.exact.harmonic_response`) with the same modulus is computed beside it at a
 few frequencies. A constant core uses its ``[core] model``: G2 (1 + i eta), or the Kelvin-Voigt
-G2 (1 + i eta omega/omega_ref).
+G2 (1 + i eta omega/omega_ref). A core with a Young's modulus has its extension and bending in
+K_shear, so they take the same factor. A material free layer (``[free_layer] material``) has its
+K_free, built at the nominal Ef, scaled by E*(omega)/Ef in the same way.
 """
 
 from __future__ import annotations
@@ -98,10 +100,11 @@ class FrequencyResponse:
         }  # fmt: skip
 
 
-def core_modulus(problem: Problem, omega) -> np.ndarray:
-    """G*(omega) [Pa] of the problem's core: the material's, else by ``[core] model``."""
+def core_modulus(problem: Problem, omega, core=None) -> np.ndarray:
+    """G*(omega) [Pa] of the problem's core (or of ``core``, e.g. a patch's): the material's, else by
+    its ``model``."""
     w = np.asarray(omega, dtype=float)
-    c = problem.core
+    c = problem.core if core is None else core
     if c.material is not None:
         return c.material.shear_modulus(w, c.temperature)
     if c.model == "kelvin-voigt":
@@ -141,10 +144,21 @@ def frf_response(problem: Problem | BeamModel, frequencies_hz, *, output_signal:
     c = model.field_rows("w", x_out)[0]
     # The base's and a free layer's structural loss (frequency independent) join every frequency.
     K1 = model.stiffness + (model.layer_loss_stiffness() if model.has_layer_loss else 0.0)
-    if problem.has_treatment:
+    if problem.patches:  # each patch's core at its own modulus; G: the first patch's, for the report
+        Gs = [core_modulus(problem, w, pa.core) for pa in problem.patches]
+        parts = [(Gk, model.matrices[f"K_shear_{k}"], model.params[f"G2_{k}"]) for k, Gk in enumerate(Gs, start=1)]
+        G = Gs[0]
+        stiff = lambda k: K1 + sum((Gk[k] / G2 - 1.0) * Ksh for Gk, Ksh, G2 in parts)
+    elif problem.has_treatment:
         G = core_modulus(problem, w)
         Ksh, G2 = model.matrices["K_shear"], model.params["G2"]
         stiff = lambda k: K1 + (G[k] / G2 - 1.0) * Ksh  # = K_ext + K_bend + (G/G2_ref) K_shear
+    elif problem.free_layer is not None and problem.free_layer.material is not None:
+        # a material free layer: K_free (its whole energy, at the nominal Ef) scaled by E*(omega)/Ef
+        G = np.zeros(0, dtype=complex)
+        E, Kf, Ef = problem.free_layer.modulus(w), model.matrices["K_free"], model.params["Ef"]
+        K0 = K1 - 1j * model.params["etaf"] * Kf  # without the nominal loss, which E*(omega) carries
+        stiff = lambda k: K0 + (E[k] / Ef - 1.0) * Kf
     else:
         G = np.zeros(0, dtype=complex)
         stiff = lambda k: K1
@@ -164,7 +178,10 @@ def frf_response(problem: Problem | BeamModel, frequencies_hz, *, output_signal:
 
     ref = np.empty(idx.size, dtype=complex)
     for i, k in enumerate(idx):
-        kw = {"modulus": complex(G[k])} if problem.has_treatment else {}
+        if problem.patches:
+            kw = {"modulus": [complex(Gk[k]) for Gk in Gs]}
+        else:
+            kw = {"modulus": complex(G[k])} if problem.has_treatment else {}
         ref[i] = exact.harmonic_response(problem, float(w[k]), point_force=1.0, position=x_in, x=[x_out], **kw).w[0]
     return FrequencyResponse(problem.name, f, H, f[idx], ref, G, output_signal, float(x_in), float(x_out),
                              model.n_modes)  # fmt: skip

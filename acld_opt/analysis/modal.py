@@ -107,6 +107,10 @@ def frequency_sensitivity(model: BeamModel, parameter: str, count: int = 5) -> n
 #: Self-consistency of a mode with its modulus: |omega - sqrt(Re lambda(G(omega)))| <= NEP_TOL omega.
 NEP_TOL = 1e-10
 NEP_MAXITER = 50
+#: An eigenpair step |d lambda| below this (relative) ends its iteration: the shifted inverse iteration
+#: converges quadratically here (|d| 7e-5 -> 9e-8 -> 3e-13 on deltane-350), so the eigenvalue after
+#: such a step is within ~30 |d|^2 = 3e-15 of the pencil's.
+NEP_PAIR_TOL = 1e-8
 
 
 @dataclass(frozen=True)
@@ -139,113 +143,241 @@ class NonlinearModalResult(ModalResult):
     mse_loss_factors: np.ndarray
 
 
+
+class _CondensedPencil:
+    """K(c) - lambda M with K(c) = K0 + (c - 1) K_var (c = X/X_ref), condensed exactly onto the
+    coordinates with inertia (a). With K0' = K0 - K_var, the coordinates that K_var does not touch
+    (b) are eliminated once (S: the Schur complement of the b block in K0'), and on the massless
+    coordinates that K_var touches (s: the slip; with a core of its own extension, the axial fields
+    too) the pencil (S_ss, Kv_ss) is diagonalised once, S_ss V = Kv_ss V diag(theta), V^T Kv_ss V = I:
+
+        K_a(c) = S_aa + c Kv_aa - P(c) D(c) P(c)^T,   q_s = -V D(c) P(c)^T q_a,
+        P(c) = (S_as + c Kv_as) V,   D(c) = diag(1/(theta + c))
+
+    (14 x 14 matrices for the default model against the 42 x 42 pencil). A complex K0 (a lossy base)
+    or an indefinite Kv_ss keeps the pencil whole (a = every coordinate, nothing condensed)."""
+
+    def __init__(self, K0: np.ndarray, Kv: np.ndarray, M: np.ndarray):
+        n = M.shape[0]
+        inertial = np.any(M != 0.0, axis=1)
+        touched = np.any(Kv != 0.0, axis=1) & ~inertial
+        self.whole = not np.isrealobj(K0)
+        if self.whole:
+            inertial, touched = np.ones(n, bool), np.zeros(n, bool)
+        a, s_, b = (np.flatnonzero(m) for m in (inertial, touched, ~inertial & ~touched))
+        self.a, self.s, self.b, self.n, na = a, s_, b, n, a.size
+        Kp = K0 - Kv
+        keep = np.r_[a, s_]
+        Xb = -np.linalg.solve(Kp[np.ix_(b, b)], Kp[np.ix_(b, keep)]) if b.size else np.zeros((0, keep.size))
+        S = Kp[np.ix_(keep, keep)] + Kp[np.ix_(keep, b)] @ Xb
+        self.Xb = Xb  # q_b = Xb [q_a; q_s]
+        self.Maa = M[np.ix_(a, a)]
+        self.Kv_aa, self.Kv_as = Kv[np.ix_(a, a)], Kv[np.ix_(a, s_)]
+        self.coupled = bool(np.any(self.Kv_aa) or np.any(self.Kv_as))  # K_var on the inertial coordinates
+        self.Saa = S[:na, :na]
+        self.theta, self.V = np.zeros(0), np.zeros((0, 0))
+        self.P0, self.P1 = np.zeros((na, 0)), np.zeros((na, 0))
+        if s_.size:  # K0', Kv real symmetric: so is the pencil (S_ss, Kv_ss)
+            import scipy.linalg as sla
+
+            Kss, Sss = Kv[np.ix_(s_, s_)], S[na:, na:]
+            try:  # V^T Kv_ss V = I, V^T S_ss V = diag(theta) (numpy's eigh takes 100x longer on some)
+                theta, V = sla.eigh(0.5 * (Sss + Sss.T), 0.5 * (Kss + Kss.T))
+            except np.linalg.LinAlgError:  # Kv_ss not positive definite: keep the pencil whole
+                self.__init__(K0 + 0j, Kv, M)
+                return
+            self.theta, self.V, self.P0, self.P1 = theta, V, S[:na, na:] @ V, self.Kv_as @ V
+
+    def stiffness(self, c: np.ndarray) -> tuple[np.ndarray, tuple]:
+        """K_a(c) for each c (shape (len(c), n_a, n_a)) and what :meth:`slip` needs of each c."""
+        c = np.asarray(c)
+        K = self.Saa + c[:, None, None] * self.Kv_aa[None] if self.coupled else self.Saa
+        if not self.s.size:
+            return K, (np.zeros((c.size, 0)), np.zeros((c.size, self.a.size, 0)))
+        D = 1.0 / (self.theta[None, :] + c[:, None])
+        if not self.coupled:
+            return K - (self.P0[None] * D[:, None, :]) @ self.P0.T, (D, np.broadcast_to(self.P0, (c.size, *self.P0.shape)))
+        P = self.P0[None] + c[:, None, None] * self.P1[None]
+        return K - (P * D[:, None, :]) @ P.transpose(0, 2, 1), (D, P)
+
+    def modes(self, c: complex, count: int | None) -> tuple[np.ndarray, np.ndarray]:
+        """The ``count`` lowest eigenpairs (by real part) of K_a(c) q_a = lambda M_aa q_a with
+        q^T M q = 1, as :func:`acld_opt.physics.eigen.complex_modes` gives them (not for a whole
+        pencil, whose M_aa is singular)."""
+        # M_aa is symmetric positive definite: the pencil's eigenpairs are those of M_aa^-1 K_a
+        lam, vec = np.linalg.eig(np.linalg.solve(self.Maa, self.stiffness(np.array([c]))[0][0]))
+        order = np.argsort(lam.real)[:count]
+        lam, vec = lam[order], vec[:, order]
+        if np.any(lam.real <= 0):
+            raise ArithmeticError("modal_analysis: a non-positive eigenvalue; the supports leave a rigid-body motion")
+        return lam, vec / np.sqrt(np.einsum("ij,ij->j", vec, self.Maa @ vec))
+
+    def _modal_slip(self, qa: np.ndarray, DP: tuple) -> np.ndarray:
+        """w = D(c) P(c)^T q_a per column: q_s = -V w."""
+        D, P = DP
+        Pq = self.P0.T @ qa if not self.coupled else np.einsum("jik,ij->kj", P, qa)
+        return D.T * Pq
+
+    def slip(self, qa: np.ndarray, DP: tuple) -> np.ndarray:
+        """q_s of the columns qa, each with its D(c) and P(c) (from :meth:`stiffness`)."""
+        return -self.V @ self._modal_slip(qa, DP)
+
+    def var_form(self, qa: np.ndarray, DP: tuple) -> np.ndarray:
+        """q^T K_var q of each column (the whole vector recovered from q_a; V^T Kv_ss V = I)."""
+        form = np.einsum("ij,ij->j", qa, self.Kv_aa @ qa) if self.coupled else 0.0
+        if self.s.size:
+            w = self._modal_slip(qa, DP)
+            form = form + np.einsum("ij,ij->j", w, w)
+            if self.coupled:
+                form = form - 2 * np.einsum("ij,ij->j", qa, self.Kv_as @ (self.V @ w))
+        return form
+
+    def full(self, qa: np.ndarray, DP: tuple) -> np.ndarray:
+        """The full coordinate vectors of the columns qa."""
+        qs = self.slip(qa, DP)
+        q = np.zeros((self.n, qa.shape[1]), dtype=np.result_type(qa, qs, self.Xb))
+        q[self.a], q[self.s] = qa, qs
+        if self.b.size:
+            q[self.b] = self.Xb @ np.vstack([qa, qs])
+        return q
+
+
+def _modulus_and_slope(mat, omega: np.ndarray, temperature, rel_step: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """G*(omega) [Pa] and dG*/domega [Pa s] in one evaluation of the law (the central difference of
+    :meth:`acld_opt.problem.materials.Material.derivative`, the three frequencies in one call)."""
+    h = rel_step * np.maximum(np.abs(omega), 1e-3)
+    g = mat.shear_modulus(np.concatenate([omega, omega + h, omega - h]), temperature)
+    n = omega.size
+    return g[:n], (g[n : 2 * n] - g[2 * n :]) / (2 * h)
+
+
 def nonlinear_modes(model: BeamModel, count: int | None = None, *, tol: float = NEP_TOL,
                     maxiter: int = NEP_MAXITER) -> NonlinearModalResult:
-    """Modes with the core's frequency-dependent modulus G*(omega) (``problem.core.material``),
-    solved mode by mode for omega_n = sqrt(Re lambda_n(G(omega_n))) by Newton's method on omega
-    (d lambda / d omega = q^T (dG/domega K_shear / G2_ref) q / q^T M q), falling back to a
-    fixed-point step when a Newton step is not a descent. It starts from the mode at the nominal
-    modulus (one dense eigen solve for all modes); at each new modulus the eigenpair is updated by
-    inverse iteration (a full eigen solve if it would jump towards a neighbouring mode)."""
-    core = model.problem.core
-    if core is None or core.material is None:
-        raise ValueError("nonlinear_modes: the problem's core has no material (use modal_analysis)")
-    mat, T = core.material, core.temperature
+    """Modes with a frequency-dependent modulus: the core's G*(omega) (``problem.core.material``) or a
+    free layer's E*(omega) (``problem.free_layer.material``), as ``model.varying_modulus()`` gives
+    K(X) = K0 + (X/X_ref - 1) K_var. Each mode is solved for omega_n = sqrt(Re lambda_n(X(omega_n)))
+    by Newton's method on omega (d lambda / d omega = q^T (dX/domega K_var / X_ref) q / q^T M q),
+    falling back to a fixed-point step when a Newton step is not a descent. It starts from the mode
+    at the nominal modulus (one dense eigen solve for all modes); at each new modulus the eigenpair
+    is updated by inverse iteration (a full eigen solve if it would jump towards a neighbouring mode)
+    on the pencil condensed exactly onto the coordinates with inertia (:class:`_CondensedPencil`). A
+    mode is done when |omega - sqrt(Re lambda)| <= ``tol`` omega and its eigenpair step is below
+    NEP_PAIR_TOL. ``core_modulus`` holds X(omega_n) (G, or a free layer's E)."""
+    vm = model.varying_modulus()  # ValueError without a material
+    mat, T = vm.law, vm.temperature
     M = model.matrices["M"]
-    # K(G) = K + (G/G2_ref - 1) K_shear: the storage stiffness K = K_ext + K_bend + K_shear summed as in
-    # complex_stiffness (the axial part dominates, so a differently rounded sum moves mode 1 by ~1e-10)
-    K1, Ksh, G2 = model.stiffness, model.matrices["K_shear"], model.params["G2"]
-    # the base's E3 (1 + i eta3) and a free layer's loss, frequency independent (K1 stays the storage)
-    K1c = K1 + model.layer_loss_stiffness() if model.has_layer_loss else K1
-    Ks = Ksh / G2
-    start = modal_analysis(model, count)  # at the nominal modulus G2_ref (1 + i eta_ref)
-    g_nominal = complex(G2 * (1.0 + 1j * model.params["eta"]))
-    n = start.eigenvalues.size
-    lam_out = np.empty(n, dtype=complex)
-    shapes = np.empty_like(start.shapes)
-    g_out = np.empty(n, dtype=complex)
+    # K(X) = K0 + (X/X_ref - 1) K_var, K0 with the frequency-independent losses (base, constant free
+    # layer), K the storage stiffness summed as in complex_stiffness (the axial part dominates, so a
+    # differently rounded sum moves mode 1 by ~1e-10)
+    K1, Ksh, G2, K1c = vm.K, vm.K_var, vm.reference, vm.K0
+    pencil = _CondensedPencil(K1c, Ksh, M)
+    a = pencil.a
+    Maa = pencil.Maa
+    # the start: the modes at the nominal modulus, of the condensed pencil; if a mode's modulus at its
+    # frequency is the nominal one (a constant law), those of modal_analysis, which it must then
+    # reproduce exactly (mode 1 is sensitive to rounding at ~1e-10)
+    g_nominal = complex(vm.nominal)
+    first = None
+    if not pencil.whole:
+        all_lam, Q = pencil.modes(g_nominal / G2, count)
+        first = _modulus_and_slope(mat, np.sqrt(all_lam.real), T)
+    if first is None or np.any(first[0] == g_nominal):
+        start = modal_analysis(model, count)
+        all_lam, Q, first = start.eigenvalues, start.shapes[a], None
+    n = all_lam.size
     its, ok, res, mse = np.zeros(n, int), np.zeros(n, bool), np.zeros(n), np.zeros(n)
 
-    all_lam = start.eigenvalues
-    rel_gap = np.array([np.min(np.abs(np.delete(all_lam, j) - all_lam[j])) if n > 1 else abs(all_lam[j])
-                        for j in range(n)]) / np.abs(all_lam)  # fmt: skip
-    lam, Q = all_lam.copy(), start.shapes.copy()
+    dist = np.abs(all_lam[:, None] - all_lam[None, :])
+    np.fill_diagonal(dist, np.inf)
+    rel_gap = (dist.min(axis=1) if n > 1 else np.abs(all_lam)) / np.abs(all_lam)
+    lam = all_lam.copy()  # Q: the inertial coordinates of the modes (the rest follow)
     W = np.sqrt(lam.real)
     g = np.full(n, g_nominal, dtype=complex)
     F = np.zeros(n)
-    last = np.full(n, np.inf)
     active = np.ones(n, bool)
+    Ds = np.zeros((n, pencil.s.size), dtype=complex)  # D(c), P(c) of each mode's last modulus
+    Ps = np.zeros((n, a.size, pencil.s.size), dtype=complex)
 
     def mdot(A, B):
         """Column-wise bilinear forms a_j^T M b_j."""
-        return np.einsum("ij,ij->j", A, M @ B)
+        return np.einsum("ij,ij->j", A, Maa @ B)
 
-    # All modes iterate together (one batched solve per iteration); one iteration = the modulus at each
-    # mode's current omega, one inverse-iteration step of its eigenpair with the shift lambda
-    # (lambda + q^T M q / q^T M y, y = (K - lambda M)^-1 M q), and one Newton step on its omega.
+    # All modes iterate together (one batched solve per iteration, on the condensed pencil); one
+    # iteration = the modulus at each mode's current omega, one inverse-iteration step of its eigenpair
+    # with the shift lambda (lambda + q^T M q / q^T M y, y = (K - lambda M)^-1 M q), and one Newton
+    # step on its omega.
     for k in range(1, maxiter + 1):
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break
-        g[idx] = mat.shear_modulus(W[idx], T)
-        K = K1c[None] + (g[idx] / G2 - 1.0)[:, None, None] * Ksh[None]
+        g[idx], slope = first if k == 1 and first is not None else _modulus_and_slope(mat, W[idx], T)
+        Ka, (Ds[idx], Ps[idx]) = pencil.stiffness(g[idx] / G2)
         Qa = Q[:, idx]
-        MQ = M @ Qa
+        MQ = Maa @ Qa
         try:
-            Y = np.linalg.solve(K - lam[idx][:, None, None] * M[None], MQ.T[..., None])[..., 0].T
+            Y = np.linalg.solve(Ka - lam[idx][:, None, None] * Maa[None], MQ.T[..., None])[..., 0].T
         except np.linalg.LinAlgError:  # a shift is an eigenvalue to rounding: keep the pairs this step
             Y = Qa.copy()
         d = np.einsum("ij,ij->j", Qa, MQ) / np.einsum("ij,ij->j", MQ, Y)
-        keep = (g[idx] == g_nominal) & (k == 1)  # the start is the eigenpair at this very modulus
-        d[keep], Y[:, keep] = 0.0, Qa[:, keep]
+        if k == 1:
+            keep = g[idx] == g_nominal  # the start is the eigenpair at this very modulus
+            d[keep], Y[:, keep] = 0.0, Qa[:, keep]
         d[~np.isfinite(d)] = 0.0
         new = lam[idx] + d
         Ynorm = Y / np.sqrt(mdot(Y, Y))
-        for i, j in enumerate(idx):
-            # inverse iteration finds the eigenvalue nearest its shift: accept a move of less than 0.45
-            # of the (relative) gap to the nearest neighbour, else solve this mode in full
-            if not abs(d[i]) < 0.45 * rel_gap[j] * abs(lam[j]):
-                lams, qs = complex_modes(M, K[i], j + 1)
-                new[i], Ynorm[:, i], d[i] = lams[j], qs[:, j], 0.0
+        # inverse iteration finds the eigenvalue nearest its shift: accept a move of less than 0.45
+        # of the (relative) gap to the nearest neighbour, else solve this mode in full
+        for i in np.flatnonzero(~(np.abs(d) < 0.45 * rel_gap[idx] * np.abs(lam[idx]))):
+            j = idx[i]
+            lams, qs = complex_modes(M, K1c + (g[j] / G2 - 1.0) * Ksh, j + 1)
+            new[i], Ynorm[:, i], d[i] = lams[j], qs[a, j], 0.0
         lam[idx], Q[:, idx] = new, Ynorm
-        wn = np.sqrt(lam[idx].real)
-        F[idx] = wn - W[idx]
+        F[idx] = np.sqrt(lam[idx].real) - W[idx]
         its[idx] = k
-        ad = np.abs(d)
-        pair_done = (ad <= 1e-13 * np.abs(new)) | ((ad >= last[idx]) & (ad <= 1e-10 * np.abs(new)))
-        last[idx] = ad
-        conv = pair_done & (np.abs(F[idx]) <= tol * W[idx])
+        conv = (np.abs(d) <= NEP_PAIR_TOL * np.abs(new)) & (np.abs(F[idx]) <= tol * W[idx])
         ok[idx[conv]] = True
         active[idx[conv]] = False
         rest = idx[~conv]
         if rest.size:
-            dG = mat.derivative(W[rest], T)
+            dG = slope[~conv]
             Qr = Q[:, rest]
-            dlam = dG * np.einsum("ij,ij->j", Qr, Ks @ Qr) / mdot(Qr, Qr)
+            dlam = dG * pencil.var_form(Qr, (Ds[rest], Ps[rest])) / G2 / mdot(Qr, Qr)
             dF = dlam.real / (2.0 * np.sqrt(lam[rest].real)) - 1.0
             Fr = F[rest]
             step = np.where(dF < 0, -Fr / np.where(dF < 0, dF, -1.0), Fr)
             W[rest] = np.where(W[rest] + step > 0, W[rest] + step, W[rest] + Fr)
-    lam_out, shapes, g_out = lam, Q, g
+    lam_out, g_out = lam, g
+    shapes = pencil.full(Q, (Ds, Ps))
     res[:] = np.abs(F) / W
-    # modal strain energy estimate: the real mode with the storage modulus at each mode's frequency
-    # (inverse iteration from the real part of the complex mode, the shift Re lambda held)
-    Kr = K1[None] + (g.real / G2 - 1.0)[:, None, None] * Ksh[None]
-    A = Kr - lam.real[:, None, None] * M[None]
-    phi = Q.real / np.sqrt(mdot(Q.real, Q.real))
-    nu = lam.real.copy()
-    for _ in range(12):
-        MP = M @ phi
-        Y = np.linalg.solve(A, MP.T[..., None])[..., 0].T
-        nu_new = lam.real + np.einsum("ij,ij->j", phi, MP) / np.einsum("ij,ij->j", MP, Y)
-        phi = Y / np.sqrt(mdot(Y, Y))
-        done = np.all(np.abs(nu_new - nu) <= 1e-10 * np.abs(nu_new))  # an estimate: 1e-10 is ample
-        nu = nu_new
-        if done:
-            break
-    mse[:] = (g.imag / g.real) * np.einsum("ij,ij->j", phi, Ks @ phi) * g.real / (nu * mdot(phi, phi))
+    storage = pencil if K1c is K1 else _CondensedPencil(K1, Ksh, M)  # the storage pencil
+    mse[:] = _mse_loss_factors(storage, shapes[storage.a], lam, g, G2)
     return NonlinearModalResult(
         eigenvalues=lam_out, frequencies_hz=np.sqrt(lam_out.real) / (2 * np.pi), loss_factors=lam_out.imag / lam_out.real,
         shapes=shapes, n_modes=model.n_modes, core_modulus=g_out, iterations=its, converged=ok, residuals=res,
         mse_loss_factors=mse,
     )  # fmt: skip
+
+
+def _mse_loss_factors(pencil: _CondensedPencil, Q: np.ndarray, lam: np.ndarray, g: np.ndarray, G2: float) -> np.ndarray:
+    """Modal strain energy estimate of each mode: the real mode with the storage modulus at the mode's
+    frequency (Rayleigh-quotient iteration on the condensed storage pencil from the real part of the
+    complex mode, shift Re lambda first: a symmetric pencil, cubic convergence), eta_G U_shear / U."""
+    c = g.real / G2
+    Ka, DP = pencil.stiffness(c)
+    Maa = pencil.Maa
+    phi = Q.real / np.sqrt(np.einsum("ij,ij->j", Q.real, Maa @ Q.real))
+    nu = lam.real.copy()
+    for _ in range(12):
+        MP = Maa @ phi
+        try:
+            Y = np.linalg.solve(Ka - nu[:, None, None] * Maa[None], MP.T[..., None])[..., 0].T
+        except np.linalg.LinAlgError:  # a shift on an eigenvalue to rounding: the vector is the mode
+            break
+        step = np.einsum("ij,ij->j", phi, MP) / np.einsum("ij,ij->j", MP, Y)
+        phi = Y / np.sqrt(np.einsum("ij,ij->j", Y, Maa @ Y))
+        nu = nu + step
+        if np.all(np.abs(step) <= 1e-10 * np.abs(nu)):  # an estimate: 1e-10 is ample
+            break
+    phi = phi.real
+    u_shear = pencil.var_form(phi, DP).real * c  # q^T (G'/G2_ref) K_shear q
+    return (g.imag / g.real) * u_shear / (nu * np.einsum("ij,ij->j", phi, Maa @ phi))

@@ -215,6 +215,11 @@ def critical_gains(loop: Loop, gain_max: float) -> StabilityResult:
     grid = _frequency_grid(loop)
     im = loop.transfer(1j * grid).imag
     for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
+        f_lo, f_hi = (loop.transfer_exact(1j * grid[j]).imag for j in (i, i + 1))
+        if not f_lo * f_hi < 0:
+            # A sign change of round-off only: far above the modes Im G is tiny and the eigenvector
+            # sum loses it (ill-conditioned eigenvectors of an internal-variable core); the solve does not.
+            continue
         w = brentq(lambda om: loop.transfer_exact(1j * om).imag, grid[i], grid[i + 1], xtol=1e-300, rtol=1e-15)
         found.append(CriticalGain(-1.0 / (loop.sigma * loop.transfer_exact(1j * w).real), "flutter", w, True))
     found = sorted((c for c in found if 0 < c.gain <= gain_max), key=lambda c: c.gain)
@@ -340,15 +345,18 @@ class StabilityMap:
 
 def stability_map(model, parameter: str, values, law: FeedbackLaw | str = "displacement",
                   gain_max: float = 100.0) -> StabilityMap:  # fmt: skip
-    """Critical gain of ``law`` as the model parameter ``parameter`` (e.g. G2, h2) varies."""
-    from ..physics.statespace import state_space
+    """Critical gain of ``law`` as the model parameter ``parameter`` (e.g. G2, h2) varies, on the
+    state space of :func:`acld_opt.analysis.material_fit.time_domain_state_space` (Kelvin-Voigt for a
+    constant core, a material core's internal-variable form otherwise)."""
+    from .material_fit import time_domain_state_space
 
     if isinstance(law, str):
         law = FeedbackLaw(law)
     values = np.asarray(values, dtype=float)
     gains, kinds = [], []
     for v in values:
-        loop = feedback_loop(state_space(model.with_parameters(**{parameter: v}), ("strain", "point_force")), law)
+        ss, _ = time_domain_state_space(model.with_parameters(**{parameter: v}), ("strain", "point_force"))
+        loop = feedback_loop(ss, law)
         res = critical_gains(loop, gain_max)
         first = next((c for c in res.critical_gains if c.destabilising), None)
         gains.append(first.gain if first else gain_max)

@@ -19,12 +19,17 @@ A compensator is written as the command itself (no sign applied)::
   denominator's coefficients, the numerator's and the feedthrough), started at the static
   displacement optimum (the dynamic part switched off), so it can only improve on it.
 
-The NLP (same construction as :mod:`.design`): the loop augmented by the compensator states,
-A_aug = [[A + b Dc C, b Cc], [Bc C, Ac]], P = L L^T over the augmented state with
-(A_aug + alpha I)^T P + P (A_aug + alpha I) + Q = 0 (Q: the h2 weights of [w; sqrt(r) eps]),
-coordinates balanced at the start (P = I there), time scaled by max |A|; the objective h2 =
-b^T P b. Every feasible point is alpha-stable. ``peak`` uses the band grid (epigraph) as the
-static design does, with P of Q = I for stability only.
+The NLP: the loop augmented by the compensator states, A_aug = [[A + b Dc C, b Cc], [Bc C, Ac]],
+and the h2 objective b^T P b with (A_aug + alpha I)^T P + P (A_aug + alpha I) + Q = 0 (Q: the h2
+weights of [w; sqrt(r) eps]). h2 from an alpha-stable start runs in the reduced space of
+:mod:`.design` (the parameters only; P, its adjoint and their directional derivatives by
+Bartels-Stewart in :class:`.design.LyapunovH2`, composed with A_aug(p) by CasADi; trial points that
+miss the margin are evaluation errors); :data:`H2_STARTS` starts, since a start costs a fraction of
+a second. A reduced-space solve that stalls on the objective's round-off is polished by the P-based
+NLP from its end point (:func:`.design.needs_polish`). The P-based NLP (P = L L^T over the augmented
+state, coordinates balanced at the start, time scaled by max |A|; every feasible point alpha-stable)
+serves ``peak`` (the band grid as an epigraph, P of Q = I for stability only) and starts that miss
+the margin.
 """
 
 from __future__ import annotations
@@ -38,27 +43,53 @@ import numpy as np
 from .objectives import DYNAMIC_LAWS, compensator_order, compensator_outputs, is_dynamic  # noqa: F401  re-exported
 
 COMPENSATOR_OBJECTIVES = ("h2", "peak")
+#: Starts (best of the grid first) of an h2 compensator design; peak keeps 2.
+H2_STARTS = 6
 
 # ---------------------------------------------------------------------------------
 # The controller (continuous or discrete), a plain data object
 # ---------------------------------------------------------------------------------
 @dataclass
 class Controller:
-    """xc' = A xc + B y (or xc[k+1] = ... with ``dt``), eps = C xc + D y: the command itself."""
+    """xc' = A xc + B y (or xc[k+1] = ... with ``dt``), eps = C xc + D y: the command itself.
+
+    One input (``input``, C of one row, D of shape (1, n_y)) for the single-input laws; several
+    (``inputs``, C (n_u, order), D (n_u, n_y), ``input`` None) for a gain matrix u = -K y
+    (:meth:`gain_matrix`). ``inputs`` is always set: ``(input,)`` for one input.
+    """
 
     A: np.ndarray
     B: np.ndarray
     C: np.ndarray
     D: np.ndarray
     outputs: tuple[str, ...]
-    input: str
+    input: str | None
     kind: str
     dt: float | None = None  # None: continuous time
     parameters: dict = field(default_factory=dict)
+    inputs: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        if not self.inputs:
+            if self.input is None:
+                raise ValueError("controller: names no input (input or inputs)")
+            self.inputs = (self.input,)
+        self.inputs = tuple(self.inputs)
+        if len(self.inputs) == 1:
+            if self.input is None:
+                self.input = self.inputs[0]
+            elif self.input != self.inputs[0]:
+                raise ValueError(f"controller: input {self.input!r} and inputs {self.inputs} disagree")
+        elif self.input is not None:
+            raise ValueError(f"controller: {len(self.inputs)} inputs {self.inputs}; input must be None")
 
     @property
     def order(self) -> int:
         return self.A.shape[0]
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
 
     @classmethod
     def static(cls, K, outputs, input: str, kind: str = "static") -> Controller:
@@ -66,30 +97,49 @@ class Controller:
         m = K.size
         return cls(np.zeros((0, 0)), np.zeros((0, m)), np.zeros((1, 0)), -K[None, :], tuple(outputs), input, kind)
 
+    @classmethod
+    def gain_matrix(cls, K, inputs, outputs, kind: str = "gain_matrix") -> Controller:
+        """u = -K y: order 0, D = -K (K (n_u, n_y), rows ``inputs``, columns ``outputs``)."""
+        inputs, outputs = tuple(inputs), tuple(outputs)
+        K = np.asarray(K, dtype=float)
+        if K.shape != (len(inputs), len(outputs)):
+            raise ValueError(f"K: must be {len(inputs)} x {len(outputs)} (inputs x outputs), got shape {K.shape}")
+        single = inputs[0] if len(inputs) == 1 else None
+        return cls(np.zeros((0, 0)), np.zeros((0, len(outputs))), np.zeros((len(inputs), 0)), -K, outputs, single,
+                   kind, inputs=inputs)  # fmt: skip
+
     def to_dict(self) -> dict:
-        return {"kind": self.kind, "order": self.order, "input": self.input, "outputs": list(self.outputs),
-                "dt": self.dt, "form": "xc' = A xc + B y (xc[k+1] with dt), eps = C xc + D y (the command itself)",
-                "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
-                "parameters": self.parameters}  # fmt: skip
+        out = {"kind": self.kind, "order": self.order, "input": self.input, "outputs": list(self.outputs),
+               "dt": self.dt, "form": "xc' = A xc + B y (xc[k+1] with dt), eps = C xc + D y (the command itself)",
+               "A": self.A.tolist(), "B": self.B.tolist(), "C": self.C.tolist(), "D": self.D.tolist(),
+               "parameters": self.parameters}  # fmt: skip
+        if self.n_inputs > 1:  # single-input files keep their format
+            out["inputs"] = list(self.inputs)
+        return out
 
     @classmethod
     def from_dict(cls, d: dict) -> Controller:
         n, m = int(d["order"]), len(d["outputs"])
+        inputs = tuple(d.get("inputs") or (d["input"],))
+        k = len(inputs)
 
         def mat(key, shape):
             a = np.array(d[key], dtype=float)
+            if a.size != shape[0] * shape[1]:
+                raise ValueError(f"controller: {key!r} has {a.size} entries, expected {shape[0]} x {shape[1]}")
             return a.reshape(shape)
 
-        return cls(mat("A", (n, n)), mat("B", (n, m)), mat("C", (1, n)), mat("D", (1, m)), tuple(d["outputs"]),
-                   d["input"], d.get("kind", "static"), d.get("dt"), d.get("parameters", {}))  # fmt: skip
+        return cls(mat("A", (n, n)), mat("B", (n, m)), mat("C", (k, n)), mat("D", (k, m)), tuple(d["outputs"]),
+                   inputs[0] if k == 1 else None, d.get("kind", "static"), d.get("dt"), d.get("parameters", {}),
+                   inputs)  # fmt: skip
 
     def system(self):
         """python-control StateSpace (dt set for a discrete controller)."""
         import control
 
         kw = {} if self.dt is None else {"dt": self.dt}
-        if self.order == 0:
-            return control.ss([], [], [], self.D, **kw) if self.dt is None else control.ss(self.D, dt=self.dt)
+        if self.order == 0:  # python-control's ss(D) takes no bare array: an empty A, B, C
+            return control.ss([], [], [], self.D, **kw)
         return control.ss(self.A, self.B, self.C, self.D, **kw)
 
 
@@ -316,21 +366,25 @@ def _starts(fam: Family, plant, settings) -> list[np.ndarray]:
     scored = []
     for p in cands:
         v = compensator_objective(plant, settings, fam.matrices(p))
-        if np.isfinite(v):
+        if np.isfinite(v) and v > 0:  # h2 < 0: a nearly undamped loop whose Lyapunov solve lost accuracy
             A = augmented(plant, *fam.matrices(p))[0]
             if np.max(np.linalg.eigvals(A).real) < -settings.alpha:
                 scored.append((v, tuple(p)))
     scored.sort()
-    return [np.array(p) for _, p in scored[:2]]
+    # h2 runs in the reduced space (a fraction of a second per start): more starts, more basins
+    # (Table 1, 2 PPF filters: the third-best start finds 8.46e-4, the two best 2.23e-3).
+    return [np.array(p) for _, p in scored[: H2_STARTS if settings.objective == "h2" else 2]]
 
 
 def optimise_compensator(plant, settings, progress=None) -> CompensatorSolution:
-    """The Lyapunov-constrained NLP over the compensator's parameters (best of its starts)."""
+    """The NLP over the compensator's parameters (reduced space for h2, else P-based; best of its starts)."""
     from .design import TIME_LIMIT
 
     if settings.objective not in COMPENSATOR_OBJECTIVES:
         raise ValueError(f"objective: dynamic laws ({settings.law}) support {COMPENSATOR_OBJECTIVES}, got"
                          f" {settings.objective!r}")  # fmt: skip
+    if plant.n_u > 1:
+        raise ValueError(f"law: dynamic compensators drive one input, the design plant has {plant.n_u}")
     fam = family(plant, settings)
     t0 = time.perf_counter()
     starts = _starts(fam, plant, settings)
@@ -355,12 +409,89 @@ def optimise_compensator(plant, settings, progress=None) -> CompensatorSolution:
 
 
 def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
-    import scipy.linalg as sla
-
-    from .design import _complex_solve, _diag, _lower, _tril, solve_ipopt
-    from .objectives import _band_grid, _weight
+    """One IPOPT solve from ``p0``: the reduced space (:func:`_reduced_nlp`) for h2 from an alpha-stable
+    start, else the Lyapunov-constrained NLP (:func:`_lyapunov_nlp`); then the checks."""
+    from . import design
+    from .design import needs_polish, polished, solve_ipopt
 
     deadline = None if max_time is None else time.perf_counter() + max_time
+    A0 = augmented(plant, *fam.matrices(p0))[0]
+    stable = bool(np.all(np.isfinite(A0)) and np.max(np.linalg.eigvals(A0).real) < -settings.alpha)
+    reduced = settings.objective == "h2" and stable and design.REDUCED_SPACE
+    opti, p, expand = (_reduced_nlp if reduced else _lyapunov_nlp)(fam, plant, settings, p0)
+    pv, stats, ok, elapsed = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=None, max_iter=2000,
+                                         reduced=reduced)  # fmt: skip
+    if reduced and needs_polish(stats, n_states=plant.n + fam.order):
+        # The reduced-space objective is only as smooth as its Lyapunov solves (order:2 on Table 1: noise
+        # 1e-10 relative near the optimum, gradient 5e-9): IPOPT's line search stalls short of tol 1e-10.
+        # The P-based NLP from that point resolves it (17 iterations there).
+        first, iters = stats.get("return_status", "unknown"), int(stats.get("iter_count", 0))
+        opti, p, expand = _lyapunov_nlp(fam, plant, settings, np.asarray(pv, dtype=float))
+        pv, stats, ok, more = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=None, max_iter=2000)
+        stats = {**stats, "iter_count": iters + int(stats.get("iter_count", 0)), "return_status": polished(first, stats)}
+        elapsed += more
+    elif reduced and stats.get("return_status") in design.STALLED and plant.strain_limit is None:
+        inside = np.all((pv > fam.lower + 1e-6 * np.abs(fam.lower)) & (pv < fam.upper - 1e-6 * np.abs(fam.upper)))
+        verdict = design.stationary_to_round_off(opti, pv) if inside else None
+        if verdict is not None:
+            stats, ok = {**stats, "return_status": f"{verdict} (IPOPT stopped at {stats['return_status']})"}, True
+    return _checked(fam, plant, settings, p0, pv, stats, ok, elapsed)
+
+
+def _symbolic_loop(fam: Family, plant, p):
+    """(A_aug, strain row e) of the loop for symbolic parameters p (MX)."""
+    Ac, Bc, Cc, Dc = fam.matrices(p)
+    C, bu = ca.DM(plant.C_y), ca.DM(plant.b_u)
+    Aa = ca.vertcat(ca.horzcat(ca.DM(plant.A) + ca.mtimes([bu, Dc, C]), ca.mtimes(bu, Cc)),
+                    ca.horzcat(ca.mtimes(Bc, C), Ac))  # fmt: skip
+    return Aa, ca.horzcat(ca.mtimes(Dc, C), Cc)
+
+
+def _strain_limit_constraint(opti, plant, Aa, e, b):
+    from .design import _complex_solve
+
+    s = np.abs(plant.A).max()
+    xr, xi = _complex_solve(Aa / s, ca.DM(b) / s, plant.omega_d / s)
+    er, ei = ca.mtimes(e, xr), ca.mtimes(e, xi)
+    opti.subject_to((er**2 + ei**2) / plant.strain_limit**2 <= 1)
+
+
+def _reduced_nlp(fam: Family, plant, settings, p0):
+    """min J_alpha(p) / J_alpha(p0) over the compensator's parameters only: J_alpha = b^T P b with
+    (A_aug + alpha I)^T P + P (A_aug + alpha I) + Q = 0, P and its adjoint by Bartels-Stewart inside
+    :class:`.design.LyapunovH2` (exact gradient and Hessian through CasADi's chain rule)."""
+    from .design import LyapunovH2
+    from .objectives import _weight
+
+    n = plant.n + fam.order
+    r = _weight(plant, settings)
+    _, b, cz, _ = augmented(plant, *fam.matrices(p0))
+    opti = ca.Opti()
+    p = opti.variable(fam.n_params)
+    h2 = LyapunovH2("acld_h2_compensator", b)
+    opti._acld_keep = h2  # the callback must outlive the solve
+
+    def terms(Aa, e):
+        return Aa + settings.alpha * ca.DM.eye(n), ca.DM(np.outer(cz, cz)) + r * ca.mtimes(e.T, e)
+
+    Aa, e = _symbolic_loop(fam, plant, p)
+    ref = float(h2(*terms(*_symbolic_loop(fam, plant, ca.DM(p0))))) or 1.0
+    opti.minimize(h2(*terms(Aa, e)) / ref)
+    opti.subject_to(opti.bounded(fam.lower, p, fam.upper))
+    if plant.strain_limit is not None:
+        _strain_limit_constraint(opti, plant, Aa, e, b)
+    opti.set_initial(p, p0)
+    return opti, p, False
+
+
+def _lyapunov_nlp(fam: Family, plant, settings, p0):
+    """The Lyapunov-constrained NLP (P = L L^T an unknown, balanced at the start): peak, or h2 from a
+    start that misses the margin."""
+    import scipy.linalg as sla
+
+    from .design import _complex_solve, _diag, _lower, _tril
+    from .objectives import _band_grid, _weight
+
     n = plant.n + fam.order
     s = np.abs(plant.A).max()
     r = _weight(plant, settings)
@@ -380,11 +511,7 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
     Ri = np.linalg.inv(R)
     opti = ca.Opti()
     p = opti.variable(fam.n_params)
-    Ac, Bc, Cc, Dc = fam.matrices(p)
-    C, bu = ca.DM(plant.C_y), ca.DM(plant.b_u)
-    Aa = ca.vertcat(ca.horzcat(ca.DM(plant.A) + ca.mtimes([bu, Dc, C]), ca.mtimes(bu, Cc)),
-                    ca.horzcat(ca.mtimes(Bc, C), Ac))  # fmt: skip
-    e = ca.horzcat(ca.mtimes(Dc, C), Cc)
+    Aa, e = _symbolic_loop(fam, plant, p)
     Ab = ca.mtimes([ca.DM(R), Aa, ca.DM(Ri)]) / s + a0 * ca.DM.eye(n)
     if h2:
         Q = (ca.DM(np.outer(cz, cz)) + r * ca.mtimes(e.T, e)) / unit + 1e-9 * ca.DM.eye(n)
@@ -399,9 +526,7 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
     opti.subject_to(opti.bounded(fam.lower, p, fam.upper))
     bb = ca.DM(R @ b) / s
     if plant.strain_limit is not None:
-        xr, xi = _complex_solve(Aa / s, ca.DM(b) / s, plant.omega_d / s)
-        er, ei = ca.mtimes(e, xr), ca.mtimes(e, xi)
-        opti.subject_to((er**2 + ei**2) / plant.strain_limit**2 <= 1)
+        _strain_limit_constraint(opti, plant, Aa, e, b)
     if h2:
         ref = float(bb.full().ravel() @ bb.full().ravel()) or 1.0  # b^T P b at the start (P = I)
         opti.minimize(ca.mtimes([bb.T, P, bb]) / ref)
@@ -416,8 +541,14 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
         opti.minimize(t)
     opti.set_initial(p, p0)
     opti.set_initial(Lv, np.concatenate([np.eye(n)[j:, j] for j in range(n)]))
-    expand = h2 and plant.strain_limit is None
-    pv, stats, ok, elapsed = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=None, max_iter=2000)
+    return opti, p, h2 and plant.strain_limit is None
+
+
+def _checked(fam: Family, plant, settings, p0, pv, stats, ok, elapsed) -> CompensatorSolution:
+    """The solution at ``pv``, its objective recomputed (numpy) and refused where it does not stabilise,
+    IPOPT did not succeed, or it ended worse than its start."""
+    from . import design
+
     status = stats.get("return_status", "unknown")
     mats = fam.matrices(pv)
     A, b_, cz_, e_ = augmented(plant, *mats)
@@ -427,7 +558,7 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
     start = compensator_objective(plant, settings, fam.matrices(p0))
     if ok and not (decay > 0 and np.isfinite(value)):
         ok, status = False, f"{status}; the returned compensator does not stabilise the design model"
-    if ok and status != "Solve_Succeeded":
+    if ok and not design.converged(status):
         ok = False
     if ok and value > start * (1 + 1e-9):
         ok, status = False, f"{status}; ended worse than its start ({value:.6g} vs {start:.6g})"

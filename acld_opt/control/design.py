@@ -1,10 +1,30 @@
-"""The Lyapunov-constrained gain NLP (CasADi Opti + IPOPT): starting points, balancing,
-the NLP itself and its solution.
+"""The gain NLP (CasADi Opti + IPOPT): starting points, the reduced-space and the P-based
+formulations, and the solution.
 
-Stability is a constraint: P = L L^T with diag(L) >= delta and
-(A_cl + alpha I)^T P + P (A_cl + alpha I) + Q = 0, Q > 0, so every feasible
-point has A_cl + alpha I Hurwitz (Lyapunov). The actuator limit (max strain,
-or max voltage through d31/h1) bounds the strain amplitude at the design load.
+Reduced space (h2, every static law, the robust minimax and, through :mod:`.compensators`, the
+dynamic laws): the unknowns are the gains only. J_alpha(K) = b_d^T P b_d with
+(A_cl + alpha I)^T P + P (A_cl + alpha I) + Q(K) = 0 is evaluated by scipy's Bartels-Stewart solver
+inside a CasADi callback (:class:`LyapunovH2`) of the matrices (A_cl + alpha I, Q); its gradient
+comes from the adjoint equation (A_cl + alpha I) X + X (A_cl + alpha I)^T + b_d b_d^T = 0,
+dJ/dA = 2 P X, dJ/dQ = X (so dJ/dK = 2 (r K C - B^T P) X C^T for eps = -K y), and its Hessian from
+one more pair of Lyapunov solves per gain direction (forward over adjoint); CasADi's chain rule
+composes them with A_cl(K) and Q(K). Stability is kept, not constrained: every trial point whose
+A_cl + alpha I is not Hurwitz is an evaluation error (NaN), on which IPOPT cuts its step back, so
+every accepted iterate of a solve started alpha-stable is alpha-stable (and J_alpha grows without
+bound towards the boundary where the mode is seen by b_d and Q). Each evaluation costs O(n^3),
+against the P-based NLP's n(n+1)/2 unknowns and dense KKT systems: 14 design modes solve in under a
+second instead of over a minute (``benchmarks/bench_design.py``).
+
+P-based (the fallback: the objectives other than h2, and h2 from a start that misses the margin,
+which the reduced space cannot leave): P = L L^T with diag(L) >= delta and
+(A_cl + alpha I)^T P + P (A_cl + alpha I) + Q = 0, Q > 0, so every feasible point has
+A_cl + alpha I Hurwitz (Lyapunov); coordinates balanced at the start. It also polishes a
+reduced-space solve that stalls on its objective's round-off (:func:`needs_polish`, small n only);
+an unconstrained stall is first verified as a minimum to round-off (:func:`stationary_to_round_off`).
+
+The actuator limit (max strain, or max voltage through d31/h1) bounds the strain amplitude at the
+design load, in both formulations. Several inputs (``DesignPlant.b_u`` of shape (n, n_u)): the gain
+matrix (n_u, n_y) flattened row by row, h2 in the reduced space only (:meth:`DesignPlant.gain_matrix`).
 """
 
 from __future__ import annotations
@@ -40,8 +60,11 @@ class GainSolution:
     physical: np.ndarray | None = None  # the gains of eps = -K y where the NLP works on another variable
 
     def gains(self) -> dict[str, float]:
-        """Gains of eps = -K y by output name."""
+        """Gains of eps = -K y by output name (several inputs: "output -> input i", i from 0)."""
         K = self.K if self.physical is None else self.physical
+        if K.size > len(self.outputs):
+            m = len(self.outputs)
+            return {f"{self.outputs[j % m]} -> input {j // m}": float(k) for j, k in enumerate(K)}
         return {name: float(k) for name, k in zip(self.outputs, K)}
 
 
@@ -53,6 +76,9 @@ def gain_units(plant: DesignPlant) -> np.ndarray:
     lam, V = np.linalg.eig(plant.A)
     v = V[:, np.argmin(np.abs(lam))]
     ratio = np.abs(plant.C_y @ v) / max(abs(plant.c_z @ v), 1e-300)
+    if plant.n_u > 1:  # each input's own static sensitivity, flattened as K is (row by row)
+        s = np.abs(plant.c_z @ np.linalg.solve(-plant.A, plant.b_u))
+        return np.outer(1.0 / s, 1.0 / np.maximum(ratio, 1e-2 * ratio.max())).ravel()
     return 1.0 / (abs(plant.static_sensitivity) * np.maximum(ratio, 1e-2 * ratio.max()))
 
 
@@ -67,6 +93,9 @@ def optimise_gains(plant: DesignPlant, settings: DesignSettings, K0=None, progre
     is called at each start and about every :data:`PROGRESS_EVERY` s during a solve. The
     returned ``solve_time`` is the wall time of the whole search, ``iterations``
     the total over every start."""
+    if plant.n_u > 1 and (settings.objective != "h2" or plant.strain_limit is not None or plant.rate_law is not None):
+        raise ValueError(f"objective: a design plant with {plant.n_u} inputs supports h2 without an actuator limit"
+                         f" or rate law only, got {settings.objective!r}")  # fmt: skip
     if settings.objective == "amplitude" and plant.strain_limit is None:
         raise ProblemError(
             "[constraining_layer] max_strain: the amplitude objective needs an actuator limit (max_strain or max_voltage)"
@@ -161,14 +190,12 @@ def robust_problems(problem, settings) -> list:
 
 
 def optimise_robust(plants, settings: DesignSettings, progress=None) -> tuple[GainSolution, list[dict]]:
-    """One static gain set for every plant (same law and outputs), one Lyapunov matrix per plant,
-    the worst h2 minimised: min t s.t. h2_i(K) <= t for each plant i, every loop alpha-stable
-    (each plant's equality (A_i,cl + alpha I)^T P_i + P_i (A_i,cl + alpha I) + Q_i = 0 with P_i = L_i
-    L_i^T, balanced at the start). Starts: the nominal plant's h2 optimum and the grid starts that
-    stabilise every plant. Returns the solution (its K, objective = the worst case; decay rate and
-    strain of the worst plant) and, per plant, h2 and decay rate."""
-    import scipy.linalg as sla
-
+    """One static gain set for every plant (same law and outputs), the worst h2 minimised: min t
+    s.t. h2_i(K) <= t for each plant i, every loop alpha-stable (:func:`_robust_nlp`: the reduced
+    space, each plant's Lyapunov equation and its adjoint solved by Bartels-Stewart per evaluation).
+    ``plants[len(plants) // 2]`` is the nominal one (its gain units scale the NLP). Starts: the nominal
+    plant's h2 optimum and the grid starts that stabilise every plant. Returns the solution (its K,
+    objective = the worst case; decay rate and strain of the worst plant) and, per plant, h2 and decay rate."""
     t0 = time.perf_counter()
     nominal = plants[len(plants) // 2]
     cands = starting_gains(nominal, settings)
@@ -192,45 +219,10 @@ def optimise_robust(plants, settings: DesignSettings, progress=None) -> tuple[Ga
     for K0 in starts:
         if progress is not None:
             progress(f"robust IPOPT ({len(plants)} plants) from K = {np.array2string(K0, precision=4)}")
-        units = gain_units(nominal)
-        opti = ca.Opti()
-        k = opti.variable(K0.size)
-        K = k * ca.DM(units)
-        tv = opti.variable()
         ref = worst(K0)
-        for pl in plants:
-            bal = _balanced(pl, settings, K0)
-            n, sc = bal.n, np.abs(bal.A).max()
-            A, bu, bd = bal.A / sc, bal.b_u / sc, bal.b_d / sc
-            Lv = opti.variable(n * (n + 1) // 2)
-            L = _lower(Lv, n)
-            P = ca.mtimes(L, L.T)
-            Ash = _closed(bal, K, A, bu) + settings.alpha / sc * ca.DM.eye(n)
-            # The h2 weights with a far smaller regularisation than the nominal NLP's 1e-9 I: with two
-            # plants active at the minimax, a bias that differs between plants moves the optimum first order.
-            Qk = _q_weights(bal, settings, K) + 1e-13 * ca.DM.eye(n)
-            opti.subject_to(_tril(ca.mtimes(Ash.T, P) + ca.mtimes(P, Ash) + Qk) == 0)
-            opti.subject_to(_diag(L) >= 1e-6)
-            Acl0 = bal.closed_loop(K0) / sc + settings.alpha / sc * np.eye(n)
-            Q0 = _q_weights(bal, settings, K0) + 1e-13 * np.eye(n)
-            h0 = float(bd @ sla.solve_continuous_lyapunov(Acl0.T, -Q0) @ bd)  # b^T P b at K0, i.e. h2_i(K0)
-            opti.subject_to(ca.mtimes([ca.DM(bd).T, P, ca.DM(bd)]) / h0 * (objective_value(pl, K0, settings) / ref) <= tv)
-            P0 = sla.solve_continuous_lyapunov(Acl0.T, -Q0)
-            L0 = _cholesky_or_identity(P0)
-            opti.set_initial(Lv, np.concatenate([L0[j:, j] for j in range(n)]))
-        opti.subject_to(opti.bounded(-settings.gain_max, k, settings.gain_max))
-        opti.set_initial(k, K0 / units)
-        opti.set_initial(tv, 1.0)
-        opti.minimize(tv)
-        opti.solver("ipopt", {"expand": True, "print_time": False},
-                    {"print_level": 0, "max_iter": 1000, "tol": 1e-10, "sb": "yes"})  # fmt: skip
-        try:
-            sol = opti.solve()
-            stats, ok, kv = sol.stats(), True, np.atleast_1d(sol.value(k))
-        except RuntimeError:
-            stats, ok, kv = opti.stats(), False, np.atleast_1d(opti.debug.value(k))
+        kv, stats, ok = _robust_nlp(plants, settings, K0, ref)
         iterations += int(stats.get("iter_count", 0))
-        Kn = kv * units
+        Kn = kv * gain_units(nominal)
         value = worst(Kn) if np.all(np.isfinite(Kn)) else np.inf
         status = stats.get("return_status", "unknown")
         ok = bool(ok and status == "Solve_Succeeded" and np.isfinite(value))
@@ -247,6 +239,30 @@ def optimise_robust(plants, settings: DesignSettings, progress=None) -> tuple[Ga
     res.objective, res.status, res.success = value, status, ok and res.success
     res.decay_rate = min(d["decay_rate"] for d in per)
     return res, per
+
+
+def _robust_nlp(plants, settings: DesignSettings, K0: np.ndarray, ref: float):
+    """The reduced-space minimax from ``K0`` (alpha-stable on every plant): min t over the scaled gains
+    and t, s.t. J_alpha,i(K) / J_alpha,i(K0) * h2_i(K0) / ref <= t for each plant i (:class:`LyapunovH2`,
+    exact derivatives), ``ref`` the worst h2 at K0. Returns (scaled gains, IPOPT stats, success)."""
+    units = gain_units(plants[len(plants) // 2])
+    opti = ca.Opti()
+    k = opti.variable(K0.size)
+    K = k * ca.DM(units)
+    tv = opti.variable()
+    keep = []  # the callbacks must outlive the solve
+    for i, pl in enumerate(plants):
+        h2 = LyapunovH2(f"acld_h2_plant{i}", pl.b_d)
+        keep.append(h2)
+        h0 = float(h2(*h2_terms(pl, settings, ca.DM(K0), settings.alpha)))  # J_alpha,i at K0
+        opti.subject_to(h2(*h2_terms(pl, settings, K, settings.alpha)) / h0 * (objective_value(pl, K0, settings) / ref)
+                        <= tv)  # fmt: skip
+    opti.subject_to(opti.bounded(-settings.gain_max, k, settings.gain_max))
+    opti.set_initial(k, K0 / units)
+    opti.set_initial(tv, 1.0)
+    opti.minimize(tv)
+    kv, stats, ok, _ = solve_ipopt(opti, k, expand=False, deadline=None, progress=None, max_iter=1000, reduced=True)
+    return kv, stats, ok
 
 
 #: Seconds between progress lines during an IPOPT solve.
@@ -273,9 +289,9 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
     signs, magnitudes over six decades of the natural gain unit, each output alone
     and, for two outputs, in pairs), then zero. ``state``: the LQR gain, which is
     the h2 optimum itself."""
-    m = plant.C_y.shape[0]
+    m = plant.C_y.shape[0] * plant.n_u
     if settings.law == "state":
-        return [lqr_baseline(plant, settings)["K"], np.zeros(m)]
+        return [_lqr_gain(plant, settings) if plant.n_u > 1 else lqr_baseline(plant, settings)["K"], np.zeros(m)]
     units = gain_units(plant)
     mags = np.r_[0.0, np.logspace(-3, 3, points // 2)]
     axis = np.r_[-mags[::-1], mags[1:]]
@@ -283,6 +299,8 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
         axis = np.sign(plant.rate_law[0] / plant.rate_law[1]) * (1 + np.logspace(-4, 4, points))
     if m == 1:
         grid = [np.array([g]) for g in axis]
+    elif m > 2:  # several inputs: each gain alone on the axis
+        grid = [g * np.eye(m)[i] for i in range(m) for g in axis[:: max(1, axis.size // 21)]]
     elif settings.objective == "peak":
         # Local minima on the margin in several basins (Table 1 pd: 1.68e-5 and 1.93e-5 m): every pair of
         # a finer axis (10 points a decade), screened by a cheap band peak, the best 12 scored exactly below.
@@ -312,6 +330,14 @@ def starting_gains(plant: DesignPlant, settings: DesignSettings, points: int = 4
     return best if plant.rate_law is not None else best + [np.zeros(m)]  # K1 = 0 is an active gain
 
 
+def _lqr_gain(plant: DesignPlant, settings: DesignSettings) -> np.ndarray:
+    """LQR (python-control) of a several-input plant with the h2 weights, flattened as K is."""
+    import control
+
+    K = control.lqr(plant.A, plant.b_u, np.outer(plant.c_z, plant.c_z), np.diag(_weight(plant, settings)))[0]
+    return np.asarray(K, dtype=float).ravel()
+
+
 def _cheap_band_peak(plant: DesignPlant, settings: DesignSettings, K: np.ndarray) -> float:
     """max |w(L)| on 200 band points and the loop's resonances in the band (modal form), inf where
     the loop misses the margin: to rank starts only."""
@@ -332,11 +358,28 @@ def _cheap_band_peak(plant: DesignPlant, settings: DesignSettings, K: np.ndarray
 
 def _solve_once(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray, max_time: float | None = None,
                 progress=None) -> GainSolution:  # fmt: skip
-    """One IPOPT solve in coordinates balanced at the start (P = I there): the Lyapunov
-    matrix of lightly damped modes is otherwise orders of magnitude larger than that
-    of the others, and its Cholesky factor a badly scaled unknown."""
-    bal = _balanced(plant, settings, K0)
-    sol = _solve_balanced(bal, settings, K0, max_time, progress)
+    """One IPOPT solve: the reduced-space NLP over the gains (:func:`_solve_reduced`) where it
+    applies (h2 from an alpha-stable start), else the Lyapunov-constrained NLP in coordinates
+    balanced at the start (P = I there): the Lyapunov matrix of lightly damped modes is otherwise
+    orders of magnitude larger than that of the others, and its Cholesky factor a badly scaled unknown."""
+    if plant.n_u > 1 and not reduced_space_applies(plant, settings, K0):
+        sol = _solution(plant, settings, np.asarray(K0, dtype=float), False, {"return_status": "not run: a start"
+                        " that misses the margin needs the P-based NLP, which has one input only"}, 0.0)  # fmt: skip
+        sol.outputs = plant.outputs
+        return sol
+    if reduced_space_applies(plant, settings, K0):
+        t0 = time.perf_counter()
+        sol = _solve_reduced(plant, settings, K0, max_time, progress)
+        if needs_polish({"return_status": sol.status}, plant.n) and plant.n_u == 1 and np.all(np.isfinite(sol.K)):
+            # See needs_polish: the P-based NLP from the reduced-space point, in the time left.
+            left = None if max_time is None else max_time - (time.perf_counter() - t0)
+            first, spent, iters = sol.status, sol.solve_time, sol.iterations
+            sol = _solve_balanced(_balanced(plant, settings, sol.K), settings, sol.K, left, progress)
+            sol.status, sol.solve_time, sol.iterations = polished(first, {"return_status": sol.status}), \
+                sol.solve_time + spent, sol.iterations + iters
+            sol.success = sol.success and converged(sol.status)
+    else:
+        sol = _solve_balanced(_balanced(plant, settings, K0), settings, K0, max_time, progress)
     sol.outputs = plant.outputs
     # A local solver that ends worse than a stabilising start has not found an optimum
     # (it can stop "at an acceptable level" on a flat objective): say so.
@@ -423,15 +466,277 @@ def _solve_balanced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray
     return _solution(plant, settings, kv * units, ok, stats, elapsed)
 
 
+# ---------------------------------------------------------------------------------
+# The reduced-space NLP: the gains only, P and its adjoint by Bartels-Stewart
+# ---------------------------------------------------------------------------------
+#: Use the reduced-space NLP where it applies (False: the P-based NLP everywhere, e.g. as the baseline of
+#: ``benchmarks/bench_design.py`` or a second method in the tests).
+REDUCED_SPACE = True
+#: Largest loop (states) the P-based NLP polishes a stalled reduced-space solve on: its n(n+1)/2
+#: Lyapunov unknowns cost seconds per start beyond (8 design modes, 17 states: about 7 s).
+POLISH_MAX_STATES = 24
+#: IPOPT stops of the reduced space that mean "stalled on the objective's round-off", not a verdict.
+STALLED = ("Solved_To_Acceptable_Level", "Search_Direction_Becomes_Too_Small", "Restoration_Failed",
+           "Error_In_Step_Computation")  # fmt: skip
+
+
+def needs_polish(stats: dict, n_states: int) -> bool:
+    """Should the P-based NLP finish a reduced-space solve? When IPOPT stalled (:data:`STALLED`): the
+    reduced objective is only as smooth as its Lyapunov solves (relative noise up to 1e-10 on lightly
+    damped loops), and tol 1e-10 can then be out of its reach, while the P-based NLP, its Lyapunov
+    equation a constraint, reaches it from that point in a few iterations. Only up to
+    :data:`POLISH_MAX_STATES`; beyond, the stall is reported as the failure it is."""
+    return stats.get("return_status") in STALLED and n_states <= POLISH_MAX_STATES
+
+
+def polished(first: str, stats: dict) -> str:
+    """The status of a polished solve: the polish's, with the reduced-space stop it finished."""
+    return f"{stats.get('return_status', 'unknown')} (P-based polish after the reduced space stopped: {first})"
+
+
+def reduced_space_applies(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray) -> bool:
+    """Does :func:`_solve_reduced` take this solve? h2 only, from a start that meets the margin
+    (every iterate of the reduced space must be alpha-stable; an infeasible start needs P as an unknown)."""
+    if settings.objective != "h2" or not REDUCED_SPACE:
+        return False
+    A = plant.closed_loop(np.asarray(K0, dtype=float))
+    return bool(np.all(np.isfinite(A)) and np.max(np.linalg.eigvals(A).real) < -settings.alpha)
+
+
+def _lyap(A: np.ndarray, Q: np.ndarray) -> np.ndarray:
+    """X of A X + X A^T = Q (scipy, Bartels-Stewart). Its warning on a nearly undamped trial point is
+    silenced: such a point's J is then large or negative, and IPOPT judges it."""
+    import warnings
+
+    import scipy.linalg as sla
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return sla.solve_continuous_lyapunov(A, Q)
+
+
+class LyapunovH2(ca.Callback):
+    """J(Ah, Q) = b^T P b with Ah^T P + P Ah + Q = 0 (Ah Hurwitz), as a CasADi function of the
+    dense n x n matrices Ah and Q, P by scipy's Bartels-Stewart solver.
+
+    Its Jacobian (:class:`_LyapunovH2Gradient`) comes from the adjoint equation
+    Ah X + X Ah^T + b b^T = 0: dJ/dAh = 2 P X, dJ/dQ = X. A point where Ah is not Hurwitz is an
+    evaluation error (IPOPT then cuts its step back), so that every accepted iterate is stable:
+    J is not the H2 norm there. CasADi composes Ah(K) and Q(K), so one class serves every law,
+    the dynamic compensators (:mod:`.compensators`) and the robust minimax. Keep a reference to
+    the object while a Function or an Opti that uses it lives."""
+
+    def __init__(self, name: str, b: np.ndarray):
+        ca.Callback.__init__(self)
+        self.b = np.asarray(b, dtype=float).ravel()
+        self.n = self.b.size
+        self._derivatives = []  # CasADi holds the derivative callbacks by reference only
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n, self.n)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, 1)
+
+    def lyapunov(self, Ah: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """P of Ah^T P + P Ah + Q = 0; raises where Ah is not Hurwitz (or not finite)."""
+        if not np.all(np.isfinite(Ah)) or np.max(np.linalg.eigvals(Ah).real) >= 0:
+            raise ValueError("the loop does not meet the decay margin")
+        return _lyap(Ah.T, -0.5 * (Q + Q.T))
+
+    def adjoint(self, Ah: np.ndarray, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P, X): the Lyapunov solution and its adjoint Ah X + X Ah^T + b b^T = 0 (a Gramian of b)."""
+        P = self.lyapunov(Ah, Q)
+        return P, _lyap(Ah, -np.outer(self.b, self.b))
+
+    def eval(self, arg):
+        try:
+            P = self.lyapunov(np.array(arg[0]), np.array(arg[1]))
+        except ValueError:
+            return [np.nan]  # IPOPT: an evaluation error, the step is cut back
+        J = float(self.b @ P @ self.b)
+        return [J if J >= 0 else np.nan]  # J < 0: a nearly undamped loop, the solve lost its accuracy
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._derivatives.append(_LyapunovH2Gradient(name, self, opts))
+        return self._derivatives[-1]
+
+
+class _LyapunovH2Gradient(ca.Callback):
+    """The Jacobian of :class:`LyapunovH2`: (Ah, Q, J) -> (dJ/dAh, dJ/dQ) as 1 x n^2 rows (column-major)."""
+
+    def __init__(self, name, parent: LyapunovH2, opts):
+        ca.Callback.__init__(self)
+        self.parent = parent
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 3
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        n = self.parent.n
+        return ca.Sparsity.dense(n, n) if i < 2 else ca.Sparsity.dense(1, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, self.parent.n**2)
+
+    def eval(self, arg):
+        try:
+            P, X = self.parent.adjoint(np.array(arg[0]), np.array(arg[1]))
+        except ValueError:
+            return [np.full((1, self.parent.n**2), np.nan)] * 2
+        return [(2 * P @ X).ravel(order="F")[None, :], X.ravel(order="F")[None, :]]
+
+    def has_forward(self, nfwd):
+        return True
+
+    def get_forward(self, nfwd, name, inames, onames, opts):
+        self.parent._derivatives.append(_LyapunovH2Curvature(name, self.parent, nfwd, opts))
+        return self.parent._derivatives[-1]
+
+
+class _LyapunovH2Curvature(ca.Callback):
+    """Forward derivatives of :class:`_LyapunovH2Gradient` (IPOPT's exact Hessian, one direction per
+    gain): for a direction (dAh, dQ), Ah^T dP + dP Ah + dAh^T P + P dAh + dQ = 0 and
+    Ah dX + dX Ah^T + dAh X + X dAh^T = 0, so d(2 P X) = 2 (dP X + P dX) and d(X) = dX."""
+
+    def __init__(self, name, parent: LyapunovH2, nfwd: int, opts):
+        ca.Callback.__init__(self)
+        self.parent, self.nfwd = parent, nfwd
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 8  # Ah, Q, J; the gradient's two outputs; the seeds of Ah, Q, J
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        n, f = self.parent.n, self.nfwd
+        return [ca.Sparsity.dense(n, n), ca.Sparsity.dense(n, n), ca.Sparsity.dense(1, 1),
+                ca.Sparsity.dense(1, n * n), ca.Sparsity.dense(1, n * n),
+                ca.Sparsity.dense(n, n * f), ca.Sparsity.dense(n, n * f), ca.Sparsity.dense(1, f)][i]  # fmt: skip
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1, self.parent.n**2 * self.nfwd)
+
+    def eval(self, arg):
+
+        n, f = self.parent.n, self.nfwd
+        Ah = np.array(arg[0])
+        try:
+            P, X = self.parent.adjoint(Ah, np.array(arg[1]))
+        except ValueError:
+            return [np.full((1, n * n * f), np.nan)] * 2
+        dA, dQ = np.array(arg[5]), np.array(arg[6])
+        gA, gQ = [], []
+        for j in range(f):
+            a, q = dA[:, j * n : (j + 1) * n], dQ[:, j * n : (j + 1) * n]
+            dP = _lyap(Ah.T, -(a.T @ P + P @ a + 0.5 * (q + q.T)))
+            dX = _lyap(Ah, -(a @ X + X @ a.T))
+            gA.append((2 * (dP @ X + P @ dX)).ravel(order="F"))
+            gQ.append(dX.ravel(order="F"))
+        return [np.concatenate(gA)[None, :], np.concatenate(gQ)[None, :]]
+
+
+def h2_terms(plant: DesignPlant, settings: DesignSettings, K, alpha: float):
+    """(Ah, Q) of the h2 objective for symbolic gains K (MX, n_u n_y x 1 column of the flattened
+    gain matrix): Ah = A - B K C + alpha I, Q = c_z^T c_z + r e^T e (e: the strain row)."""
+    n = plant.n
+    Ah = _closed(plant, K, plant.A, plant.b_u) + alpha * ca.DM.eye(n)
+    e = plant.strain(K)
+    r = _weight(plant, settings)
+    weights = ca.mtimes([e.T, ca.diag(ca.DM(r)), e]) if plant.n_u > 1 else r * ca.mtimes(e.T, e)
+    return Ah, ca.DM(np.outer(plant.c_z, plant.c_z)) + weights
+
+
+def _solve_reduced(plant: DesignPlant, settings: DesignSettings, K0: np.ndarray, max_time: float | None = None,
+                   progress=None) -> GainSolution:  # fmt: skip
+    """One IPOPT solve of the reduced-space h2 NLP from ``K0`` (alpha-stable): min J_alpha(K) / J_alpha(K0)
+    over the scaled gains only, J_alpha = b_d^T P b_d with (A_cl + alpha I)^T P + P (A_cl + alpha I)
+    + Q(K) = 0 (:class:`LyapunovH2`, exact gradient, limited-memory Hessian); the same bounds, passivity
+    and strain-limit constraints as :func:`_solve_balanced`. Its minimiser is that NLP's (without the
+    1e-9 I regularisation of P there)."""
+    deadline = None if max_time is None else time.perf_counter() + max_time
+    units = gain_units(plant)
+    opti = ca.Opti()
+    k = opti.variable(units.size)
+    K = k * ca.DM(units)
+    h2 = LyapunovH2("acld_h2", plant.b_d)
+    Ah, Q = h2_terms(plant, settings, K, settings.alpha)
+    ref = float(h2(*h2_terms(plant, settings, ca.DM(K0), settings.alpha))) or 1.0
+    opti.minimize(h2(Ah, Q) / ref)
+    opti.subject_to(opti.bounded(-settings.gain_max, k, settings.gain_max))
+    if plant.rate_law is not None:  # passive rate feedback only, as in _solve_balanced
+        D, E = plant.rate_law
+        opti.subject_to(np.sign(E) * (K * E - D) >= 1e-9 * abs(D))
+    if plant.strain_limit is not None:
+        s = np.abs(plant.A).max()
+        er, ei = _strain_response(plant, K, plant.A / s, plant.b_u / s, plant.b_d / s, s)
+        opti.subject_to((er**2 + ei**2) / plant.strain_limit**2 <= 1)
+    opti.set_initial(k, np.asarray(K0, dtype=float) / units)
+    kv, stats, ok, elapsed = solve_ipopt(opti, k, expand=False, deadline=deadline, progress=progress, max_iter=1000,
+                                         reduced=True)  # fmt: skip
+    free = plant.strain_limit is None and plant.rate_law is None and np.all(np.abs(kv) < settings.gain_max * (1 - 1e-6))
+    if stats.get("return_status") in STALLED and free:
+        verdict = stationary_to_round_off(opti, kv)
+        if verdict is not None:
+            stats, ok = {**stats, "return_status": f"{verdict} (IPOPT stopped at {stats['return_status']})"}, True
+    return _solution(plant, settings, kv * units, ok, stats, elapsed)
+
+
+#: Status of a reduced-space solve IPOPT stopped on round-off at a verified local minimum.
+STATIONARY = "Stationary to round-off"
+
+
+def converged(status: str) -> bool:
+    """Does this status mean a local optimum (IPOPT's own, or :data:`STATIONARY`)?"""
+    return status.startswith(("Solve_Succeeded", STATIONARY))
+
+
+def stationary_to_round_off(opti, x: np.ndarray, rtol: float = 1e-12) -> str | None:
+    """The verdict on a stalled unconstrained reduced-space solve at ``x``: a local minimum to round-off
+    when the Hessian of the objective is positive definite and the Newton decrement g^T H^-1 g / 2, the
+    decrease still available to second order, is below ``rtol`` times the objective (the noise of its
+    Lyapunov solves is 1e-10 relative and more; IPOPT's line search cannot resolve a smaller decrease);
+    else None. The objective's exact gradient and Hessian at x, by CasADi."""
+    f = ca.Function("acld_newton", [opti.x], [opti.f, ca.gradient(opti.f, opti.x), ca.hessian(opti.f, opti.x)[0]])
+    try:
+        J, g, H = (np.array(v, dtype=float) for v in f(np.atleast_1d(x)))
+        lam = np.linalg.eigvalsh(0.5 * (H + H.T))
+        dec = 0.5 * float(g.ravel() @ np.linalg.solve(H, g.ravel()))
+    except (RuntimeError, np.linalg.LinAlgError):
+        return None
+    if not (np.all(np.isfinite(lam)) and lam.min() > 0 and np.isfinite(dec) and abs(dec) <= rtol * abs(J.item())):
+        return None
+    return f"{STATIONARY}: Newton decrement {abs(dec) / abs(J.item()):.1e} of J, Hessian positive definite"
+
+
 TIME_LIMIT = "stopped at the time limit"
 
 
-def solve_ipopt(opti, variable, *, expand: bool, deadline, progress, max_iter: int):
+def solve_ipopt(opti, variable, *, expand: bool, deadline, progress, max_iter: int, reduced: bool = False):
     """Solve ``opti`` with IPOPT within the wall-clock ``deadline``; returns the value of
     ``variable`` (the last iterate if the solve failed), the stats (``return_status`` is
-    :data:`TIME_LIMIT` when the deadline stopped it), success, and the wall time [s]."""
+    :data:`TIME_LIMIT` when the deadline stopped it), success, and the wall time [s].
+    ``reduced``: a reduced-space NLP (:class:`LyapunovH2`), whose evaluation errors at unstable
+    trial points are expected (IPOPT cuts the step back) and not printed."""
     watch = _Watch(opti, deadline, progress)
-    opti.solver("ipopt", {"expand": expand, "print_time": False, "iteration_callback": watch},
+    opti.solver("ipopt", {"expand": expand, "print_time": False, "iteration_callback": watch,
+                          **({"show_eval_warnings": False} if reduced else {})},
                 {"print_level": 0, "max_iter": max_iter, "tol": 1e-10, "sb": "yes"})  # fmt: skip
     t0 = time.perf_counter()
     try:
@@ -489,10 +794,10 @@ def _solution(plant, settings, Kn, ok, stats, elapsed) -> GainSolution:
     value = objective_value(plant, Kn, settings) if finite and decay > 0 else np.inf
     if ok and not (decay > 0 and np.isfinite(value)):
         ok, status = False, f"{status}; the returned gains do not stabilise the design model"
-    if ok and status != "Solve_Succeeded":
+    if ok and not converged(status):
         # IPOPT's "acceptable level" stops short of its tolerances (flat objectives): not an optimum.
         ok = False
-    strain = abs(frequency_response(plant, Kn, plant.omega_d)[1]) if finite else np.inf
+    strain = float(np.max(np.abs(frequency_response(plant, Kn, plant.omega_d)[1]))) if finite else np.inf
     physical = plant.physical_gains(Kn) if plant.rate_law is not None and finite else None
     return GainSolution(Kn, value, ok, status, int(stats.get("iter_count", -1)), elapsed, decay, strain,
                         settings, plant.outputs, physical)  # fmt: skip
@@ -593,6 +898,8 @@ def _complex_solve(Acl, b, omega_scaled):
 
 
 def _closed(plant, K, A, bu):
+    if plant.n_u > 1:
+        return ca.DM(A) - ca.mtimes([ca.DM(bu), plant.gain_matrix(K), ca.DM(plant.C_y)])
     return ca.DM(A) - ca.mtimes(ca.DM(bu), ca.mtimes(K.T, ca.DM(plant.C_y)))
 
 

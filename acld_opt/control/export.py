@@ -17,7 +17,12 @@ over [t_{k+1}, t_{k+2}). Loop state [x; xc; r] (r the command being applied)::
 Stability: its eigenvalues inside the unit circle; decay rate -ln(rho) / T. The h2 objective is
 the continuous-time integral of w^2 + r eps^2 after the design's load impulse, integrated exactly
 between samples (w(t) = c e^{A tau} (x_k - xbar) + cbar with xbar the static state of the held
-command), summed by a discrete Lyapunov equation.
+command), summed by a discrete Lyapunov equation. The full model is used in diagonally balanced
+coordinates (:class:`BalancedStateSpace`): in its own its Lyapunov equations are ill-conditioned.
+
+A gain matrix u = -K y (``acld-opt design --gains``, ``"law": "gain_matrix"``) is the same loop with
+r the n_u held strains, z = w at the first sensor and the cost z^2 + u^T R u; its controller.py's
+``step`` returns the n_u commands and its C ``acld_step(state, measurement, command)`` writes them.
 """
 
 from __future__ import annotations
@@ -60,7 +65,37 @@ def load_design(path) -> dict:
     for key in ("settings", "problem_toml", "kept_frequencies_hz"):
         if data.get(key) is None:
             raise DesignFileError(f"{path}: the design file lacks {key!r} (written by an older acld-opt?)")
+    if is_gain_matrix(data):
+        _check_gain_matrix_file(path, data)
     return data
+
+
+def is_gain_matrix(data: dict) -> bool:
+    """A design file of ``acld-opt design --gains`` (u = -K y, several inputs)."""
+    return data.get("law") == "gain_matrix"
+
+
+def _check_gain_matrix_file(path, data: dict) -> None:
+    """Refuse a gain-matrix file that failed, lacks K (or what rebuilds its models) or contradicts itself."""
+    if data.get("success") is not True:
+        why = data.get("failure") or data.get("status") or "no reason recorded"
+        raise DesignFileError(f"{path}: the gain-matrix design did not succeed (success {data.get('success')}: {why});"
+                              " export refuses it")  # fmt: skip
+    for key in ("K", "inputs", "outputs", "R", "design_modes"):
+        if data.get(key) is None:
+            raise DesignFileError(f"{path}: the gain-matrix design file lacks {key!r} (u = -K y needs K, its inputs"
+                                  " and outputs, the weights R and the design modes)")  # fmt: skip
+    n_u, n_y = len(data["inputs"]), len(data["outputs"])
+    try:
+        K = np.array(data["K"], dtype=float).reshape(n_u, n_y)
+        R = np.array(data["R"], dtype=float).reshape(n_u, n_u)
+    except (TypeError, ValueError):
+        raise DesignFileError(f"{path}: 'K' must be {n_u} x {n_y} and 'R' {n_u} x {n_u} numbers (inputs x outputs)") from None
+    if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R))):
+        raise DesignFileError(f"{path}: 'K' and 'R' must be finite")
+    D = np.array(data["controller"].get("D"), dtype=float)
+    if D.shape != K.shape or not np.allclose(D, -K, rtol=1e-12, atol=0):
+        raise DesignFileError(f"{path}: 'controller' D is not -K (the file was edited?); export refuses it")
 
 
 def design_problem_and_settings(data: dict):
@@ -84,9 +119,10 @@ def discretise(controller: Controller, dt: float, method: str = "tustin") -> Con
         raise ValueError(f"method: must be tustin or zoh, got {method!r}")
     c = controller
     if c.order == 0:
-        return Controller(c.A, c.B, c.C, c.D.copy(), c.outputs, c.input, c.kind, dt, dict(c.parameters))
+        return Controller(c.A, c.B, c.C, c.D.copy(), c.outputs, c.input, c.kind, dt, dict(c.parameters), c.inputs)
     Ad, Bd, Cd, Dd, _ = cont2discrete((c.A, c.B, c.C, c.D), dt, method="bilinear" if method == "tustin" else "zoh")
-    return Controller(Ad, Bd, Cd, Dd, c.outputs, c.input, c.kind, dt, {**c.parameters, "discretisation": method})
+    return Controller(Ad, Bd, Cd, Dd, c.outputs, c.input, c.kind, dt, {**c.parameters, "discretisation": method},
+                      c.inputs)  # fmt: skip
 
 
 def check_sample_rate(rate: float, kept_hz, allow_aliasing: bool = False) -> None:
@@ -100,56 +136,62 @@ def check_sample_rate(rate: float, kept_hz, allow_aliasing: bool = False) -> Non
 # ---------------------------------------------------------------------------------
 # The sampled-data loop on the full model
 # ---------------------------------------------------------------------------------
-def _full_matrices(ss, controller: Controller, load_amplitude: float):
+def _full_matrices(ss, controller: Controller, load_amplitude: float, performance=None):
+    """(A, B_u, b_d, C_y, D_y, c_z, d_z) of the full model: the controller's n_u inputs are the state
+    space's first n_u columns, the load the next; z is ``performance`` (c_z, d_z) or the sensor
+    displacement."""
+    q = controller.n_inputs
     rows = [ss.output(name) for name in controller.outputs]
     Cy = np.vstack([np.atleast_2d(C) for C, _, _ in rows])
-    Dy = np.array([np.atleast_1d(D)[0] for _, D, _ in rows])
-    cz, dz, _ = ss.output("sensor_displacement")
-    return ss.A, ss.B[:, 0], ss.B[:, 1] * load_amplitude, Cy, Dy, np.asarray(cz), float(np.atleast_1d(dz)[0])
+    Dy = np.vstack([np.atleast_1d(D)[:q] for _, D, _ in rows])
+    cz, dz = (ss.output("sensor_displacement") if performance is None else performance)[:2]
+    return (ss.A, ss.B[:, :q], ss.B[:, q] * load_amplitude, Cy, Dy, np.asarray(cz).ravel(),
+            np.atleast_1d(dz)[:q].astype(float))  # fmt: skip
 
 
-def sampled_loop(ss, ctrl_d: Controller, load_amplitude: float = 1.0, delay: int = 1):
-    """(M, W, zeta0, blocks) of the sampled-data loop with ``delay`` samples (0 or 1) of
-    computation delay: M the one-step map, W the per-interval cost weight of w^2 (times 1) and
-    eps^2 (returned separately as W_u), zeta0 the state after the load impulse."""
+def sampled_loop(ss, ctrl_d: Controller, load_amplitude: float = 1.0, delay: int = 1, performance=None, R=None):
+    """(M, W, Wu, zeta0) of the sampled-data loop with ``delay`` samples (0 or 1) of computation
+    delay: M the one-step map, W the per-interval cost weight of z^2, Wu that of u^T R u (R = 1 when
+    None: the single-input cost is W + r Wu), zeta0 the state after the load impulse. ``performance``
+    (c_z, d_z) of z on the full state (default the sensor displacement); n_u = ``ctrl_d.n_inputs``."""
     import scipy.linalg as sla
 
     T = ctrl_d.dt
-    A, bu, bd, Cy, Dy, cz, dz = _full_matrices(ss, ctrl_d, load_amplitude)
-    n, k, m = A.shape[0], ctrl_d.order, Cy.shape[0]
+    A, Bu, bd, Cy, Dy, cz, dz = _full_matrices(ss, ctrl_d, load_amplitude, performance)
+    n, k, m, q = A.shape[0], ctrl_d.order, Cy.shape[0], Bu.shape[1]
     Phi = sla.expm(A * T)
-    Ainv_b = np.linalg.solve(A, bu)
-    Gam = Phi @ Ainv_b - Ainv_b  # A^{-1} (Phi - I) b
-    # Per-interval integral of w^2 with x(t_k) = x, command held at u: a quadratic form in [x; u].
+    Ainv_B = np.linalg.solve(A, Bu)
+    Gam = Phi @ Ainv_B - Ainv_B  # A^{-1} (Phi - I) B_u
+    # Per-interval integral of z^2 with x(t_k) = x, command held at u: a quadratic form in [x; u].
     Wa = sla.solve_continuous_lyapunov(A.T, Phi.T @ np.outer(cz, cz) @ Phi - np.outer(cz, cz))
     Ja = np.linalg.solve(A.T, (Phi - np.eye(n)).T @ cz)  # (c A^{-1} (Phi - I))^T
-    S = np.hstack([np.eye(n), Ainv_b[:, None]])
-    g = np.r_[np.zeros(n), dz - cz @ Ainv_b]
+    S = np.hstack([np.eye(n), Ainv_B])
+    g = np.r_[np.zeros(n), dz - cz @ Ainv_B]
     Wxu = S.T @ Wa @ S + np.outer(S.T @ Ja, g) + np.outer(g, S.T @ Ja) + T * np.outer(g, g)
     Ad, Bd, Cd, Dd = ctrl_d.A, ctrl_d.B, ctrl_d.C, ctrl_d.D
     if delay == 1:  # zeta = [x; xc; r]
-        N = n + k + 1
+        N = n + k + q
         M = np.zeros((N, N))
-        M[:n, :n], M[:n, -1] = Phi, Gam
-        Y = np.hstack([Cy, np.zeros((m, k)), Dy[:, None]])  # y[k] from zeta
-        M[n : n + k] = np.hstack([np.zeros((k, n)), Ad, np.zeros((k, 1))]) + Bd @ Y
-        M[-1] = np.r_[np.zeros(n), Cd.ravel(), 0.0] + (Dd @ Y).ravel()
-        sel = np.zeros((n + 1, N))
-        sel[:n, :n], sel[n, -1] = np.eye(n), 1.0  # [x; u] from zeta
+        M[:n, :n], M[:n, n + k :] = Phi, Gam
+        Y = np.hstack([Cy, np.zeros((m, k)), Dy])  # y[k] from zeta
+        M[n : n + k] = np.hstack([np.zeros((k, n)), Ad, np.zeros((k, q))]) + Bd @ Y
+        M[n + k :] = np.hstack([np.zeros((q, n)), Cd, np.zeros((q, q))]) + Dd @ Y
+        sel = np.zeros((n + q, N))
+        sel[:n, :n], sel[n:, n + k :] = np.eye(n), np.eye(q)  # [x; u] from zeta
     elif delay == 0:  # zeta = [x; xc]; u[k] = Cd xc + Dd (Cy x + Dy u)  (solved)
         N = n + k
-        den = 1.0 - float((Dd @ Dy)[0])
-        urow = np.r_[(Dd @ Cy).ravel(), Cd.ravel()] / den
-        Y = np.hstack([Cy, np.zeros((m, k))]) + np.outer(Dy, urow)
+        U = np.linalg.solve(np.eye(q) - Dd @ Dy, np.hstack([Dd @ Cy, Cd]))
+        Y = np.hstack([Cy, np.zeros((m, k))]) + Dy @ U
         M = np.zeros((N, N))
         M[:n, :n] = Phi
-        M[:n] += np.outer(Gam, urow)
+        M[:n] += Gam @ U
         M[n:] = np.hstack([np.zeros((k, n)), Ad]) + Bd @ Y
-        sel = np.vstack([np.hstack([np.eye(n), np.zeros((n, k))]), urow[None, :]])
+        sel = np.vstack([np.hstack([np.eye(n), np.zeros((n, k))]), U])
     else:
         raise ValueError(f"delay: 0 or 1 samples, got {delay!r}")
     W = sel.T @ Wxu @ sel
-    Wu = T * np.outer(sel[-1], sel[-1])
+    su = sel[n:]
+    Wu = T * su.T @ (np.ones((1, 1)) if R is None else np.asarray(R, dtype=float)) @ su
     zeta0 = np.r_[bd, np.zeros(N - n)]
     return M, W, Wu, zeta0
 
@@ -171,6 +213,28 @@ def continuous_full_h2(ss, controller: Controller, load_amplitude: float, r: flo
         return math.inf
     P = sla.solve_continuous_lyapunov(A.T, -(np.outer(cz, cz) + r * np.outer(e, e)))
     return float(b @ P @ b)
+
+
+def continuous_full_loop(ss, controller: Controller, load_amplitude: float, performance, R):
+    """(A_cl, b_d, Q) of the continuous ``controller`` (n_u inputs) on the full-order state space:
+    h2 = b_d^T P b_d with A_cl^T P + P A_cl + Q = 0, Q the weight of z^2 + u^T R u."""
+    A, Bu, bd, Cy, Dy, cz, dz = _full_matrices(ss, controller, load_amplitude, performance)
+    n, k, q = A.shape[0], controller.order, Bu.shape[1]
+    Ac, Bc, Cc, Dc = controller.A, controller.B, controller.C, controller.D
+    U = np.linalg.solve(np.eye(q) - Dc @ Dy, np.hstack([Dc @ Cy, Cc]))  # u from [x; xc]
+    y_of = np.hstack([Cy, np.zeros((Cy.shape[0], k))]) + Dy @ U
+    A_cl = np.block([[A, np.zeros((n, k))], [np.zeros((k, n)), Ac]])
+    A_cl = A_cl + np.vstack([Bu, np.zeros((k, q))]) @ U + np.vstack([np.zeros((n, Bc.shape[1])), Bc]) @ y_of
+    z = np.r_[cz, np.zeros(k)] + dz @ U
+    return A_cl, np.r_[bd, np.zeros(k)], np.outer(z, z) + U.T @ np.asarray(R, dtype=float) @ U
+
+
+def _lyapunov_h2(A_cl, b, Q) -> float:
+    import scipy.linalg as sla
+
+    if np.max(np.linalg.eigvals(A_cl).real) >= 0:
+        return math.inf
+    return float(b @ sla.solve_continuous_lyapunov(A_cl.T, -Q) @ b)
 
 
 @dataclass
@@ -198,7 +262,12 @@ class SampledCheck:
 
 
 def sampled_check(ss, cont: Controller, disc: Controller, load_amplitude: float, r: float | None,
-                  design_objective: float | None, objective_name: str, delay: int = 1) -> SampledCheck:  # fmt: skip
+                  design_objective: float | None, objective_name: str, delay: int = 1, performance=None,
+                  R=None) -> SampledCheck:  # fmt: skip
+    """The sampled-data loop beside the continuous one on the full model. A gain matrix (several
+    inputs) passes ``performance`` (c_z, d_z) and the weights ``R`` (n_u x n_u) instead of ``r``."""
+    if R is not None:
+        return _sampled_check_weighted(ss, cont, disc, load_amplitude, design_objective, delay, performance, R)
     M, W, Wu, z0 = sampled_loop(ss, disc, load_amplitude, delay)
     rho = float(np.max(np.abs(np.linalg.eigvals(M))))
     A = full_model_loop(ss, cont, load_amplitude)[0]
@@ -213,6 +282,18 @@ def sampled_check(ss, cont: Controller, disc: Controller, load_amplitude: float,
                         objective_name)  # fmt: skip
 
 
+def _sampled_check_weighted(ss, cont, disc, load_amplitude, design_objective, delay, performance, R) -> SampledCheck:
+    """:func:`sampled_check` for h2 with a weight matrix R (z^2 + u^T R u)."""
+    M, W, Wu, z0 = sampled_loop(ss, disc, load_amplitude, delay, performance, R)
+    rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+    A_cl, b, Q = continuous_full_loop(ss, cont, load_amplitude, performance, R)
+    cdecay = float(-np.max(np.linalg.eigvals(A_cl).real))
+    decay = -math.log(rho) / disc.dt if rho > 0 else math.inf
+    samp = sampled_h2(M, W, Wu, z0, 1.0) if rho < 1 else None
+    return SampledCheck(1.0 / disc.dt, delay, rho < 1, rho, decay, cdecay, design_objective, _lyapunov_h2(A_cl, b, Q),
+                        samp, "h2")  # fmt: skip
+
+
 # ---------------------------------------------------------------------------------
 # Writers
 # ---------------------------------------------------------------------------------
@@ -221,6 +302,8 @@ def _literal(a) -> str:
 
 
 def python_source(ctrl: Controller, header: str) -> str:
+    if ctrl.n_inputs > 1:
+        return _python_source_matrix(ctrl, header)
     return f'''"""{header}
 
 Discrete controller (the command itself): xc[k+1] = A xc[k] + B y[k], eps[k] = C xc[k] + D y[k],
@@ -257,7 +340,49 @@ def step(state, measurement):
 '''
 
 
-def _c_files(ctrl: Controller, header: str) -> dict[str, str]:
+def _python_source_matrix(ctrl: Controller, header: str) -> str:
+    """controller.py of a controller with several inputs: ``step`` returns the command vector."""
+    n, m, q = ctrl.order, len(ctrl.outputs), ctrl.n_inputs
+    return f'''"""{header}
+
+Discrete controller (the commands themselves): xc[k+1] = A xc[k] + B y[k], u[k] = C xc[k] + D y[k],
+y = {list(ctrl.outputs)}, u = {list(ctrl.inputs)}, dt = {ctrl.dt!r} s. Written by acld-opt export.
+"""
+
+import numpy as np
+
+DT = {ctrl.dt!r}
+OUTPUTS = {tuple(ctrl.outputs)!r}
+INPUTS = {tuple(ctrl.inputs)!r}
+A = np.array({_literal(ctrl.A)}, dtype=float).reshape({n}, {n})
+B = np.array({_literal(ctrl.B)}, dtype=float).reshape({n}, {m})
+C = np.array({_literal(ctrl.C)}, dtype=float).reshape({q}, {n})
+D = np.array({_literal(ctrl.D)}, dtype=float).reshape({q}, {m})
+
+
+def controller():
+    """The controller as a python-control StateSpace with dt set ({m} inputs y, {q} outputs u)."""
+    import control
+
+    if A.shape[0] == 0:
+        return control.ss([], [], [], D, dt=DT)
+    return control.ss(A, B, C, D, dt=DT)
+
+
+def step(state, measurement):
+    """One sample: updates ``state`` (1-D array, length {n}) in place, returns the commands
+    (array of {q}, in the order of INPUTS)."""
+    y = np.asarray(measurement, dtype=float).reshape(-1)
+    command = C @ state + D @ y if A.shape[0] else D @ y
+    if A.shape[0]:
+        state[:] = A @ state + B @ y
+    return command
+'''
+
+
+def _casadi_sources(ctrl: Controller) -> tuple[dict[str, str], tuple]:
+    """CasADi's generated acld_ctrl_casadi.c/.h of [state, measurement] -> [next_state, command],
+    and the work sizes (arg, res, iw, w) its caller allocates."""
     import tempfile
 
     import casadi as ca
@@ -272,7 +397,80 @@ def _c_files(ctrl: Controller, header: str) -> dict[str, str]:
         cg.add(f)
         cg.generate(tmp + "/")
         gen = {name: (Path(tmp) / name).read_text() for name in ("acld_ctrl_casadi.c", "acld_ctrl_casadi.h")}
-    sz = (f.sz_arg(), f.sz_res(), max(f.sz_iw(), 1), max(f.sz_w(), 1))
+    return gen, (f.sz_arg(), f.sz_res(), max(f.sz_iw(), 1), max(f.sz_w(), 1))
+
+
+def _c_files_matrix(ctrl: Controller, header: str) -> dict[str, str]:
+    """The C files of a controller with several inputs: ``acld_step(state, measurement, command)``."""
+    gen, sz = _casadi_sources(ctrl)
+    n, m, q = ctrl.order, len(ctrl.outputs), ctrl.n_inputs
+    comment = "\n".join(" * " + line for line in header.splitlines())
+    h = f"""/*
+{comment}
+ *
+ * Discrete controller (the commands themselves): xc[k+1] = A xc[k] + B y[k], u[k] = C xc[k] + D y[k].
+ * Measurements y, in this order: {", ".join(ctrl.outputs)}.
+ * Commands u, in this order: {", ".join(ctrl.inputs)}.
+ * Written by acld-opt export; CasADi's generated acld_ctrl_casadi.c holds the arithmetic.
+ * Needs only the C standard library.
+ */
+#ifndef ACLD_CONTROLLER_H
+#define ACLD_CONTROLLER_H
+
+#define ACLD_N_STATES {n}
+#define ACLD_N_MEASUREMENTS {m}
+#define ACLD_N_COMMANDS {q}
+#define ACLD_SAMPLE_TIME {ctrl.dt!r}
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+/* Zero the controller state (double[ACLD_N_STATES]; may be NULL when ACLD_N_STATES is 0). */
+void acld_reset(double *state);
+
+/* One sample: reads measurement[ACLD_N_MEASUREMENTS], updates state in place, writes
+   command[ACLD_N_COMMANDS]. */
+void acld_step(double *state, const double *measurement, double *command);
+
+#ifdef __cplusplus
+}}
+#endif
+
+#endif /* ACLD_CONTROLLER_H */
+"""
+    c = f"""/* acld-opt export: a small hand-written wrapper around CasADi's generated acld_ctrl(). */
+#include "acld_controller.h"
+#include "acld_ctrl_casadi.h"
+
+void acld_reset(double *state) {{
+    int i;
+    for (i = 0; i < ACLD_N_STATES; ++i) state[i] = 0.0;
+}}
+
+void acld_step(double *state, const double *measurement, double *command) {{
+    const casadi_real *arg[{sz[0]}];
+    casadi_real *res[{sz[1]}];
+    casadi_int iw[{sz[2]}];
+    casadi_real w[{sz[3]}];
+    casadi_real next[ACLD_N_STATES > 0 ? ACLD_N_STATES : 1];
+    int i;
+    arg[0] = state;
+    arg[1] = measurement;
+    res[0] = next;
+    res[1] = command;
+    acld_ctrl(arg, res, iw, w, 0);
+    for (i = 0; i < ACLD_N_STATES; ++i) state[i] = next[i];
+}}
+"""
+    return {"acld_controller.h": h, "acld_controller.c": c, **gen}
+
+
+def _c_files(ctrl: Controller, header: str) -> dict[str, str]:
+    if ctrl.n_inputs > 1:
+        return _c_files_matrix(ctrl, header)
+    gen, sz = _casadi_sources(ctrl)
+    n, m = ctrl.order, len(ctrl.outputs)
     comment = "\n".join(" * " + line for line in header.splitlines())
     h = f"""/*
 {comment}
@@ -398,6 +596,8 @@ def export_design(path, sample_rate: float, formats=("json",), method: str = "tu
     say = progress or (lambda _m: None)
     data = load_design(path)
     check_sample_rate(sample_rate, data["kept_frequencies_hz"], allow_aliasing)
+    if is_gain_matrix(data):
+        return _export_gain_matrix(path, data, sample_rate, formats, allow_aliasing, delay, say)
     cont = Controller.from_dict(data["controller"])
     dt = 1.0 / sample_rate
     disc = discretise(cont, dt, method)
@@ -406,14 +606,80 @@ def export_design(path, sample_rate: float, formats=("json",), method: str = "tu
     plant = design_plant(problem, settings)
     r = _weight(plant, settings) if settings.objective == "h2" else None
     say(f"checking the sampled-data loop at {sample_rate:g} Hz with {delay} sample of delay")
-    check = sampled_check(plant.ss, cont, disc, plant.load_amplitude, r, data.get("objective"), settings.objective,
-                          delay)  # fmt: skip
+    check = sampled_check(BalancedStateSpace(plant.ss), cont, disc, plant.load_amplitude, r, data.get("objective"),
+                          settings.objective, delay)  # fmt: skip
     header = (f"acld-opt controller for {data.get('problem')} ({settings.objective} / {settings.law}),"
               f" sampled at {sample_rate:g} Hz ({'unchanged static gain' if cont.order == 0 else method})")
     meta = {"design_file": str(path), "problem": data.get("problem"), "law": settings.law,
             "objective_name": settings.objective, "sample_rate_hz": sample_rate,
             "discretisation": "none (static gain)" if cont.order == 0 else method,
             "highest_kept_mode_hz": max(data["kept_frequencies_hz"]), "aliasing_allowed": allow_aliasing,
+            "continuous_controller": cont.to_dict()}  # fmt: skip
+    files = export_files(disc, check, formats, header, meta)
+    result = {**meta, "controller": disc.to_dict(), "sampled_check": check.to_dict(), "formats": list(formats)}
+    return result, files
+
+
+class BalancedStateSpace:
+    """The full-order state space in diagonally balanced coordinates x = S xb (scipy
+    ``matrix_balance`` of A, powers of 2, so exact): ``A``, ``B`` and ``output(name[, x])`` as the
+    state space's. The patch beam's full model has core-relaxation eigenvalues near -3e8 1/s beside
+    bending modes near 100 Hz (cond(A) ~ 2e15): its Lyapunov equations come out wrong, even
+    negative, in the model's own coordinates; balanced (cond ~ 2e11) the continuous h2 agrees with
+    the modal closed form to 8e-6. Stability, decay rate and h2 do not depend on the coordinates."""
+
+    def __init__(self, ss):
+        import scipy.linalg as sla
+
+        _, (self.scale, _) = sla.matrix_balance(ss.A, permute=False, separate=True)
+        self.ss, self.inputs = ss, tuple(ss.inputs)
+        self.A = ss.A * self.scale[None, :] / self.scale[:, None]
+        self.B = ss.B / self.scale[:, None]
+
+    def output(self, name: str, x_position: float | None = None):
+        C, D, E = self.ss.output(name) if x_position is None else self.ss.output(name, x_position)
+        return np.asarray(C) * self.scale, D, E
+
+
+def gain_matrix_models(data: dict):
+    """(problem, MimoPlant, performance) of a gain-matrix design file: the design model it was
+    designed on (its design modes, inputs, outputs) with the full-order state space, and (c_z, d_z)
+    of z = w at the first sensor on the full state (as :func:`.mimo.mimo_plant` weighs it)."""
+    import tomllib
+
+    from ..problem.reader import problem_from_dict
+    from .mimo import mimo_plant
+
+    problem = problem_from_dict(tomllib.loads(data["problem_toml"]), source=data.get("problem_source", "<design>"))
+    plant = mimo_plant(problem, int(data["design_modes"]), data["inputs"], data["outputs"])
+    x_z = problem.sensors[0].position if problem.sensors else plant.ss.model.sensor_position
+    C, D, _ = plant.ss.output("w", x_z)
+    return problem, plant, (np.asarray(C).ravel(), np.atleast_1d(D))
+
+
+def balanced_performance(bal: BalancedStateSpace, performance):
+    """(c_z, d_z) of :func:`gain_matrix_models` in the balanced coordinates of ``bal``."""
+    return np.asarray(performance[0]) * bal.scale, performance[1]
+
+
+def _export_gain_matrix(path, data, sample_rate, formats, allow_aliasing, delay, say):
+    """:func:`export_design` of a gain matrix u = -K y (``acld-opt design --gains``)."""
+    cont = Controller.gain_matrix(data["K"], data["inputs"], data["outputs"])
+    disc = discretise(cont, 1.0 / sample_rate)
+    say("rebuilding the full-order model from the design's problem")
+    _, plant, performance = gain_matrix_models(data)
+    bal = BalancedStateSpace(plant.ss)
+    R = np.array(data["R"], dtype=float)
+    say(f"checking the sampled-data loop at {sample_rate:g} Hz with {delay} sample of delay")
+    check = sampled_check(bal, cont, disc, plant.load_amplitude, None, data.get("objective"), "h2", delay,
+                          balanced_performance(bal, performance), R)  # fmt: skip
+    structure = data["settings"].get("gains", data.get("structure"))
+    header = (f"acld-opt controller for {data.get('problem')} ({structure} gain matrix u = -K y, h2),"
+              f" sampled at {sample_rate:g} Hz (unchanged static gain)")
+    meta = {"design_file": str(path), "problem": data.get("problem"), "law": "gain_matrix", "structure": structure,
+            "objective_name": "h2", "sample_rate_hz": sample_rate, "discretisation": "none (static gain)",
+            "highest_kept_mode_hz": max(data["kept_frequencies_hz"]), "aliasing_allowed": allow_aliasing,
+            "inputs": list(cont.inputs), "outputs": list(cont.outputs), "R": R.tolist(),
             "continuous_controller": cont.to_dict()}  # fmt: skip
     files = export_files(disc, check, formats, header, meta)
     result = {**meta, "controller": disc.to_dict(), "sampled_check": check.to_dict(), "formats": list(formats)}

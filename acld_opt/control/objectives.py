@@ -59,7 +59,7 @@ def compensator_outputs(law: str) -> tuple[str, ...]:
 
 
 OBJECTIVES = ("amplitude", "harmonic", "h2", "peak", "decay", "hinf")
-MAX_DESIGN_MODES = 20  # the NLP carries P as n^2 unknowns: beyond this it takes minutes
+MAX_DESIGN_MODES = 20  # h2 runs in the reduced space (2.6 s at 20 modes); the P-based objectives take minutes beyond
 LAWS = {
     "displacement": ("sensor_displacement",),
     "velocity": ("sensor_velocity",),
@@ -147,7 +147,12 @@ class DesignSettings:
 
 @dataclass
 class DesignPlant:
-    """z' = A z + b_u eps + b_d d on the reduced model; y = C_y z, tip w = c_z z."""
+    """z' = A z + b_u eps + b_d d on the reduced model; y = C_y z, tip w = c_z z.
+
+    ``b_u`` is (n,) for the one input of every design built by :func:`design_plant`, or (n, n_u) for
+    several inputs; the gains of eps = -K y are then a matrix (n_u, n_y), carried flattened row by row
+    (K[i * n_y + j] from output j to input i). Several inputs: h2 in the reduced-space NLP only, each
+    input weighed by its own r (:func:`input_weights`)."""
 
     A: np.ndarray
     b_u: np.ndarray
@@ -165,7 +170,7 @@ class DesignPlant:
     ss: object = field(repr=False)
     q_stability: np.ndarray | None = field(default=None, repr=False)  # Q of the stability-only Lyapunov constraint
     strain_row: np.ndarray | None = field(default=None, repr=False)  # eps = strain_row x when eps is a state
-    base: "DesignPlant | None" = field(default=None, repr=False)  # the plant before the strain became a state
+    base: DesignPlant | None = field(default=None, repr=False)  # the plant before the strain became a state
     rate_law: tuple[float, float] | None = None  # (D, E) of the fed-back output y = C x + D eps + E eps'
 
     def physical_gains(self, K: np.ndarray) -> np.ndarray:
@@ -177,16 +182,34 @@ class DesignPlant:
         return 1.0 / (K * E - D)
 
     def strain(self, K):
-        """Row r with eps = r x in the closed loop (numpy or CasADi gains)."""
+        """Row r with eps = r x in the closed loop (numpy or CasADi gains); several inputs: the
+        (n_u, n) matrix of the inputs' rows."""
         if self.strain_row is not None:
             return self.strain_row if isinstance(K, np.ndarray) else ca.DM(self.strain_row).T
+        if self.n_u > 1:
+            return -(self.gain_matrix(K) @ self.C_y) if isinstance(K, np.ndarray) else \
+                -ca.mtimes(self.gain_matrix(K), ca.DM(self.C_y))
         return -(K @ self.C_y) if isinstance(K, np.ndarray) else -ca.mtimes(K.T, ca.DM(self.C_y))
 
     @property
     def n(self) -> int:
         return self.A.shape[0]
 
+    @property
+    def n_u(self) -> int:
+        """Number of control inputs (columns of ``b_u``)."""
+        return 1 if self.b_u.ndim == 1 else self.b_u.shape[1]
+
+    def gain_matrix(self, K):
+        """The (n_u, n_y) gain matrix of the flattened gains (numpy or CasADi column)."""
+        m = self.C_y.shape[0]
+        if isinstance(K, np.ndarray):
+            return np.asarray(K, dtype=float).reshape(self.n_u, m)
+        return ca.reshape(K, m, self.n_u).T  # CasADi reshapes column by column
+
     def closed_loop(self, K: np.ndarray) -> np.ndarray:
+        if self.n_u > 1:
+            return self.A - self.b_u @ self.gain_matrix(K) @ self.C_y
         return self.A - np.outer(self.b_u, K @ self.C_y)
 
 
@@ -252,9 +275,15 @@ def _with_rate_output(plant: DesignPlant, name: str) -> DesignPlant:
 
 
 def _strain_limit(problem: Problem) -> float | None:
-    cl = problem.constraining_layer
-    if cl is None:
-        return None
+    """The strain limit of the design's input: the constraining layer's, or with ``[[patch]]``
+    treatments (one strain driving every patch) the smallest of the patches' limits."""
+    layers = [pa.constraining_layer for pa in problem.patches] or [problem.constraining_layer]
+    limits = [_layer_limit(cl) for cl in layers if cl is not None]
+    limits = [x for x in limits if x is not None]
+    return min(limits) if limits else None
+
+
+def _layer_limit(cl) -> float | None:
     if cl.max_strain is not None:
         return cl.max_strain
     if cl.max_voltage is not None:
@@ -270,6 +299,8 @@ def frequency_response(plant: DesignPlant, K: np.ndarray, omega: float) -> tuple
     the design load (its amplitude included) at ``omega`` [rad/s]."""
     Acl = plant.closed_loop(K)
     x = np.linalg.solve(1j * omega * np.eye(plant.n) - Acl, plant.b_d)
+    if plant.n_u > 1:  # one amplitude per input
+        return complex(plant.c_z @ x), plant.strain(K) @ x
     return complex(plant.c_z @ x), complex(plant.strain(K) @ x)
 
 
@@ -281,7 +312,8 @@ def h2_cost(plant: DesignPlant, K: np.ndarray, r: float) -> float:
     if np.max(np.linalg.eigvals(Acl).real) >= 0:
         return np.inf
     k = plant.strain(K)
-    P = sla.solve_continuous_lyapunov(Acl.T, -(np.outer(plant.c_z, plant.c_z) + r * np.outer(k, k)))
+    weights = k.T @ (np.atleast_1d(r)[:, None] * k) if k.ndim == 2 else r * np.outer(k, k)  # several inputs: r_i each
+    P = sla.solve_continuous_lyapunov(Acl.T, -(np.outer(plant.c_z, plant.c_z) + weights))
     return float(plant.b_d @ P @ plant.b_d)
 
 
@@ -365,8 +397,20 @@ def peak_margin(plant: DesignPlant, settings: DesignSettings) -> float:
     return PEAK_MARGIN_FRACTION * float(-np.max(np.linalg.eigvals(plant.A).real))
 
 
-def _weight(plant: DesignPlant, settings: DesignSettings) -> float:
+def _weight(plant: DesignPlant, settings: DesignSettings):
+    if plant.n_u > 1:
+        return input_weights(plant, settings)
     return settings.control_weight if settings.control_weight is not None else (plant.static_sensitivity / 10) ** 2
+
+
+def input_weights(plant: DesignPlant, settings: DesignSettings) -> np.ndarray:
+    """r_i of each input of a several-input plant: ``control_weight`` for all, else (|s_i| / 10)^2 with
+    s_i = c_z (-A)^-1 b_i the static tip response to input i (the one-input default, input by input:
+    inputs of other units are weighed alike)."""
+    if settings.control_weight is not None:
+        return np.full(plant.n_u, float(settings.control_weight))
+    s = plant.c_z @ np.linalg.solve(-plant.A, plant.b_u.reshape(plant.n, -1))
+    return (np.abs(s) / 10) ** 2
 
 
 def _band(plant: DesignPlant, settings: DesignSettings) -> tuple[float, float]:

@@ -89,7 +89,10 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
     laws = [sim.proportional(name, k, u_name) for name, k in sol.gains().items()]
     obj = sol.settings.objective
     settle = 8.0 / sol.decay_rate  # the slowest kept transient down by e^-8
-    fine = 2 * np.pi / (100 * _fastest_kept(plant))
+    # 100 samples a period of the fastest kept mode, but at most 1.5e6 samples (the simulator's limit is
+    # 2e6): on large design models the fastest mode carries little of the objective, and the text
+    # reports the step and the difference it leaves
+    fine = max(2 * np.pi / (100 * _fastest_kept(plant)), 2 * settle / 1.5e6)
     if obj in ("amplitude", "peak", "harmonic", "hinf"):
         if obj == "hinf":
             from .hinf import sweep_peak
@@ -160,7 +163,173 @@ def actuator_limit_check(plant: DesignPlant, sol: GainSolution, overload: float 
             "simulated_strain_at_max_load": eps_at, "simulated_tip_at_max_load_m": w_at,
             "overload_factor": overload, "saturated_strain": eps_sat, "saturated_tip_m": w_sat,
             "linear_tip_at_overload_m": overload * abs(z_unit) * a_max / plant.load_amplitude,
-            "method": f"simulator, harmonic load, max over the last of {n} periods ({points_per_period} samples each)"}  # fmt: skip
+            "method": f"simulator, harmonic load, max over the last of {n} periods ({points_per_period} samples each)",
+            "saturated_loop": saturated_loop_check(plant, sol, limit)}  # fmt: skip
+
+
+# ---------------------------------------------------------------------------------
+# The saturated loop: circle criterion (sector [0, 1]) and the simulator
+# ---------------------------------------------------------------------------------
+@dataclass
+class CircleCriterion:
+    """The circle criterion for static feedback through a saturation, eps = sat(-K y): a saturation
+    lies in the sector [0, 1], so with an asymptotically stable open loop the saturated loop is
+    globally asymptotically stable if Re(1 + L(jw)) > 0 for every w >= 0, L(s) = K C_y (sI - A)^-1 b_u
+    (1 + L strictly positive real; L(inf) = 0 here). Sufficient, not necessary.
+
+    Attributes
+    ----------
+    verdict : str
+        ``"holds"`` (the KYP LMI certified, rechecked by eigenvalues), ``"does not hold"`` (a
+        frequency with Re(1 + L) <= 0 found, or the linear loop itself unstable), ``"undecided"``
+        (no LMI certificate, no violation found) or ``"does not apply"``.
+    reason : str
+        Why, in words.
+    min_real : float or None
+        min over w of Re(1 + L(jw)) from the sweep [-].
+    at_frequency : float or None
+        Where [rad/s].
+    lmi_max_eig : float or None
+        Largest eigenvalue of the KYP matrix at the solver's P (< 0 when certified; time-scaled units).
+    gain_scale_limit : float or None
+        The frequency condition holds for the gains scaled by s in [0, this) (L is linear in K):
+        1 / max_w(-Re L(jw)); inf when Re L >= 0 everywhere [-].
+    """
+
+    verdict: str
+    reason: str
+    min_real: float | None = None
+    at_frequency: float | None = None
+    lmi_max_eig: float | None = None
+    gain_scale_limit: float | None = None
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def loop_gain(A: np.ndarray, b: np.ndarray, k: np.ndarray, omega) -> np.ndarray:
+    """L(jw) = k (jw I - A)^-1 b at ``omega`` [rad/s] (modal form: A = V diag(lam) V^-1)."""
+    lam, V = np.linalg.eig(A)
+    left, right = k @ V, np.linalg.solve(V, b)
+    w = np.atleast_1d(np.asarray(omega, dtype=float))
+    return (left * right / (1j * w[:, None] - lam[None, :])).sum(axis=1)
+
+
+def _min_real_part(A, b, k, points: int = 4000) -> tuple[float, float]:
+    """min over w >= 0 of Re(1 + L(jw)): a log grid over the eigenvalues' range, every |Im lam| and
+    w = 0, the lowest few grid minima refined by bounded Brent to 1e-12 relative in frequency."""
+    from scipy.optimize import minimize_scalar
+
+    lam = np.linalg.eigvals(A)
+    mags = np.abs(lam[np.abs(lam) > 0])
+    grid = np.unique(np.r_[0.0, np.geomspace(mags.min() / 100, mags.max() * 100, points), np.abs(lam.imag)])
+    vals = 1 + loop_gain(A, b, k, grid).real
+    best = (float(vals.min()), float(grid[np.argmin(vals)]))
+    interior = [i for i in range(1, grid.size - 1) if vals[i] <= vals[i - 1] and vals[i] <= vals[i + 1]]
+    for i in sorted(interior, key=lambda j: vals[j])[:8]:
+        res = minimize_scalar(lambda w: 1 + loop_gain(A, b, k, w).real[0], bounds=(grid[i - 1], grid[i + 1]),
+                              method="bounded", options={"xatol": 1e-12 * grid[i + 1]})  # fmt: skip
+        if res.fun < best[0]:
+            best = (float(res.fun), float(res.x))
+    return best
+
+
+def circle_criterion(A: np.ndarray, b: np.ndarray, k: np.ndarray) -> CircleCriterion:
+    """The circle criterion for x' = A x + b eps, eps = sat(-k x) (``k`` = K C_y, sector [0, 1]): the
+    frequency condition by a dense sweep, and the equivalent KYP LMI (cvxpy, Clarabel) in
+    time-scaled coordinates: P > 0, tau > 0 with [[A^T P + P A, P b - tau k^T], [., -2 tau]] < 0
+    (the S-procedure on eps (v - eps) >= 0, v = -k x), its P and tau rechecked by eigenvalues."""
+    lam = np.linalg.eigvals(A)
+    if not np.max(lam.real) < 0:
+        return CircleCriterion("does not apply", "the open loop is not asymptotically stable (max Re eig"
+                               f" {np.max(lam.real):.3g} 1/s): a saturation's sector [0, 1] contains 0, the loop"
+                               " opened")  # fmt: skip
+    if not np.max(np.linalg.eigvals(A - np.outer(b, k)).real) < 0:
+        low, at = _min_real_part(A, b, k)
+        return CircleCriterion("does not hold", "the linear loop (slope 1, inside the sector) is unstable",
+                               low, at)  # fmt: skip
+    low, at = _min_real_part(A, b, k)
+    limit = float("inf") if low >= 1 else 1.0 / (1.0 - low)  # min Re L = low - 1
+    ok, max_eig, status = _kyp_lmi(A, b, k)
+    if ok:
+        return CircleCriterion("holds", f"Re(1 + L(jw)) > 0 for all w: KYP LMI certified ({status}); the saturated"
+                               " loop is globally asymptotically stable", low, at, max_eig, limit)  # fmt: skip
+    if low <= 0:
+        return CircleCriterion("does not hold", f"Re(1 + L(jw)) = {low:.4g} <= 0 at {at:.6g} rad/s (LMI: {status});"
+                               " the criterion is sufficient only: the saturated loop may still be stable",
+                               low, at, max_eig, limit)  # fmt: skip
+    return CircleCriterion("undecided", f"no LMI certificate ({status}) though the sweep finds min Re(1 + L) ="
+                           f" {low:.3g} > 0", low, at, max_eig, limit)  # fmt: skip
+
+
+def _kyp_lmi(A, b, k) -> tuple[bool, float | None, str]:
+    """Feasibility of the KYP LMI of :func:`circle_criterion`, time scaled by max |eig A| (k x and
+    eps unchanged); (certified, largest eigenvalue of the KYP matrix at the solver's point, status)."""
+    import warnings
+
+    import cvxpy as cp
+
+    n = A.shape[0]
+    s = float(np.abs(np.linalg.eigvals(A)).max())
+    As, bs = A / s, b / s
+    P = cp.Variable((n, n), symmetric=True)
+    tau = cp.Variable()
+    top = As.T @ P + P @ As
+    cross = cp.reshape(P @ bs, (n, 1), order="F") - tau * k.reshape(n, 1)
+    M = cp.bmat([[top, cross], [cross.T, cp.reshape(-2 * tau, (1, 1), order="F")]])
+    eps = 1e-9
+    prob = cp.Problem(cp.Minimize(0), [P >> np.eye(n), tau >= eps, 0.5 * (M + M.T) << -eps * np.eye(n + 1)])
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL")
+        status = prob.status
+    except cp.error.SolverError as exc:
+        return False, None, f"solver error: {' '.join(str(exc).split()).split('.')[0]}"  # its first sentence
+    if P.value is None or tau.value is None:
+        return False, None, status
+    Pv, t = 0.5 * (P.value + P.value.T), float(tau.value)
+    c = Pv @ bs - t * k
+    Mv = np.block([[As.T @ Pv + Pv @ As, c[:, None]], [c[None, :], np.array([[-2 * t]])]])
+    max_eig = float(np.linalg.eigvalsh(0.5 * (Mv + Mv.T)).max())
+    ok = status in ("optimal", "optimal_inaccurate") and t > 0 and np.linalg.eigvalsh(Pv).min() > 0 and max_eig < 0
+    return bool(ok), max_eig, status
+
+
+def saturated_loop_check(plant: DesignPlant, sol: GainSolution, limit: float, depth: float = 10.0) -> dict:
+    """Whether the saturated loop stays stable: the circle criterion on the design model
+    (:func:`circle_criterion`, the verdict) and the simulator: a free decay with the strain saturated at
+    ``limit``, from the state a load impulse leaves scaled so that the linear loop's strain would peak at
+    ``depth`` times the limit; it "decays" when the state has fallen below 1e-6 of its start and the
+    strain is back inside the limit by the end (20 time constants of the slowest open-loop mode)."""
+    from .. import simulate as sim
+
+    k = sol.K @ plant.C_y
+    if plant.rate_law is not None:
+        return {"circle_criterion": CircleCriterion("does not apply", "the fed-back output responds to the strain rate"
+                                                    " (the strain is a state of the loop)").to_dict()}  # fmt: skip
+    circle = circle_criterion(plant.A, plant.b_u, k)
+    (name, K), = sol.gains().items()
+    model, u = simulation_plant(plant), plant.ss.inputs[0]
+    slow = float(-np.max(np.linalg.eigvals(plant.A).real))
+    t_end = 20.0 / max(slow, 1e-9) if slow > 0 else 20.0 / max(sol.decay_rate, 1e-9)
+    dt = 2 * np.pi / (10 * _fastest_kept(plant))  # exact between switches; 10 samples a period to find them
+    dt = max(dt, t_end / 1.5e6)
+    lin = sim.simulate(model, [sim.proportional(name, K, u)], sim.initial_state(plant.b_d), t_end=min(t_end, 8.0 / sol.decay_rate), dt=dt)
+    scale = depth * limit / max(float(np.abs(lin.input(u)).max()), 1e-300)
+    run = sim.simulate(model, [sim.saturation(name, K, limit, u)], sim.initial_state(scale * plant.b_d), t_end=t_end, dt=dt)
+    x = run.states
+    start, end = float(np.linalg.norm(x[0])), float(np.linalg.norm(x[-1]))
+    tail = run.t >= run.t[-1] - 0.1 * t_end
+    decays = bool(run.stable and run.stopped_at is None and end <= 1e-6 * start and np.abs(run.input(u)[tail]).max() < limit)
+    return {"circle_criterion": circle.to_dict(), "simulated_decays": decays,
+            "simulated_state_ratio": end / start if start > 0 else None, "simulated_t_end_s": t_end,
+            "simulation_status": run.status,
+            "initial_linear_strain_over_limit": depth,
+            "simulated_saturated_fraction": float(np.mean(np.abs(run.input(u)) >= limit * (1 - 1e-9))),
+            "method": ("circle criterion on the design model (sector [0, 1], KYP LMI + sweep); simulator: free decay"
+                       f" with the strain saturated, from a load impulse's state scaled to {depth:g}x the limit,"
+                       f" {t_end:.3g} s, dt = {dt:.3g} s")}  # fmt: skip
 
 
 #: Upper end of the strain a piezoceramic (PZT) layer induces (d31 times a field below
@@ -259,9 +428,10 @@ class DesignReport:
     enlarged_from: tuple[int, ...] = ()  # design-model sizes that spilled over before this one
     comparison: dict = dataclasses.field(default_factory=dict)  # dynamic laws: the static laws' objectives
     hinf: object = None  # hinf objective: the bounded-real-lemma certificate (acld_opt.control.hinf)
-    robust: list | None = None  # robust_g2: per plant G2, h2, decay rate, certified
+    robust: list | None = None  # robust designs: per plant label, G2, h2, decay rate, certified, the nominal design's h2
     actuator: dict | None = None  # actuator_limit_check: the largest load inside the limit, saturation past it
     band_sweep: dict = dataclasses.field(default_factory=dict)  # peak: the band peak re-swept (band_peak_check)
+    robust_set: str | None = None  # the robust set in words (control.robust.describe)
 
     @property
     def succeeded(self) -> bool:
@@ -347,8 +517,13 @@ class DesignReport:
         if self.actuator is not None:
             out["actuator_limit"] = self.actuator
         if self.robust is not None:
-            out["robust"] = {"g2_percent": self.settings.robust_g2, "plants": self.robust,
-                             "objective": "the worst h2 over the plants"}  # fmt: skip
+            from .robust import worst
+
+            out["robust"] = {"set": self.robust_set, "g2_percent": self.settings.robust_g2, "plants": self.robust,
+                             "objective": "the worst h2 over the plants",
+                             "worst_h2_robust_design": _finite(worst(self.robust, "h2")),
+                             "worst_h2_nominal_design": _finite(worst(self.robust, "nominal_design_h2")),
+                             "nominal_design": "the nominal plant's own h2 optimum, on every plant (None: unstable there)"}  # fmt: skip
         ctrl = getattr(s, "controller", None)
         if ctrl is None and p is not None and self.settings.law not in ("state", "u1_rate") and np.all(np.isfinite(s.K)):
             ctrl = Controller.static(np.array(list(s.gains().values())), p.outputs, p.ss.inputs[0], self.settings.law)
@@ -413,9 +588,29 @@ class DesignReport:
                          f" {a['simulated_strain_at_max_load']:.6g} (limit {a['strain_limit']:.6g}); at"
                          f" {a['overload_factor']:g}x with the strain saturated: tip {a['saturated_tip_m']:.4g} m"
                          f" (linear {a['linear_tip_at_overload_m']:.4g} m)")
+            sat = a.get("saturated_loop")
+            if sat is not None:
+                c = sat["circle_criterion"]
+                scale = c.get("gain_scale_limit")
+                lines.append(f"  saturated loop: circle criterion (sector [0, 1], sufficient) {c['verdict'].upper()}: {c['reason']}"
+                             + (f"; it would hold with the gains scaled below {scale:.4g}" if scale is not None
+                                and np.isfinite(scale) and c["verdict"] != "holds" else "")
+                             + ("" if "simulated_decays" not in sat else
+                                f"; simulator: free decay from {sat['initial_linear_strain_over_limit']:g}x the limit"
+                                f" {'decays' if sat['simulated_decays'] else 'DOES NOT DECAY'} (state x"
+                                f" {_num(sat['simulated_state_ratio'], '.2g')} in {sat['simulated_t_end_s']:.3g} s)"))
+        if self.robust is not None:
+            rb = d["robust"]
+            lines.append(f"  robust set ({self.robust_set}): h2 [{unit}] of the robust design and of the nominal design"
+                         f" (the nominal plant's own optimum) on each plant; worst case {_num(rb['worst_h2_robust_design'])}"
+                         f" robust, {_num(rb['worst_h2_nominal_design']) if rb['worst_h2_nominal_design'] is not None else 'UNSTABLE or not computed'} nominal")
         for row in self.robust or ():
-            lines.append(f"  robust set: G2 = {row['g2_pa']:.6g} Pa: h2 {row['h2']:.6g} {unit}, decay rate"
-                         f" {row['decay_rate']:.4g} 1/s, certified {'yes' if row.get('certified') else 'NO'}")
+            nom = row.get("nominal_design_h2")
+            nom_text = "not computed" if "nominal_design_h2" not in row else (
+                "UNSTABLE" if nom is None else f"{nom:.6g} ({100 * (nom / row['h2'] - 1):+.2f} % against the robust design)")
+            lines.append(f"    {row['label']}: G2 = {row['g2_pa']:.6g} Pa: robust {row['h2']:.6g} (decay rate"
+                         f" {row['decay_rate']:.4g} 1/s, certified {'yes' if row.get('certified') else 'NO'});"
+                         f" nominal design {nom_text}")
         if self.band_sweep:
             b = self.band_sweep
             lines.append(f"  band peak (swept, not certified): {b['band_peak']:.9g} m at {b['frequency_rad_s']:.6g} rad/s"
@@ -518,18 +713,17 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
             say(f"peak: decay margin {settings.alpha:.4g} 1/s (the open loop's decay rate; --alpha to change it)")
     from .compensators import is_dynamic
 
+    if settings.robust_g2 is not None or problem.robust is not None:  # before any design: refuse what it cannot do
+        from .robust import check_settings
+
+        check_settings(settings)
     if is_dynamic(settings.law):
         return _dynamic_report(problem, settings, plant, say, plots)
     limit = "" if settings.max_time is None else f", time limit {settings.max_time:g} s"
     say(f"optimising the gains ({settings.objective}, {settings.law}) with IPOPT{limit}")
-    robust = None
-    if settings.robust_g2 is not None:
-        from .design import optimise_robust, robust_problems
-
-        plants = [design_plant(q, settings) for q in robust_problems(problem, settings)]
-        say(f"robust design over G2 -{settings.robust_g2:g} %, nominal, +{settings.robust_g2:g} % (one gain set)")
-        sol, robust = optimise_robust(plants, settings, progress=say)
-        sol.outputs = plant.outputs
+    robust = robust_set = None
+    if settings.robust_g2 is not None or problem.robust is not None:
+        sol, robust, plants, robust_set = _robust_design(problem, settings, plant, say)
     else:
         sol = optimise_gains(plant, settings, progress=say)
     say(f"certifying with an LMI (cvxpy) at alpha = {settings.alpha:g} 1/s")
@@ -557,7 +751,7 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
         say("checking the objective with the simulator")
         sim = simulated_objective(plant, sol)
         if robust is not None:  # the simulator runs the nominal plant: compare with its own h2
-            h = robust[len(robust) // 2]["h2"]
+            h = robust[robust_set.nominal]["h2"]
             sim = SimulationCheck(sim.value, abs(sim.value - h) / h, f"{sim.method} (nominal plant)")
     base = plant.base or plant  # baselines act on the strain itself
     lqr, lqg = lqr_baseline(base, settings), lqg_baseline(base, settings)
@@ -572,7 +766,7 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
     report = DesignReport(problem.name, settings, sol, cert, sim, full, lqr, lqg, bound, note, kg_opt, label, [],
                           plant, v_per_eps)  # fmt: skip
     if robust is not None:
-        report.robust = robust
+        report.robust, report.robust_set = robust, robust_set.what
     if plant.strain_limit is not None and sol.success:
         say("the actuator limit in closed loop (simulator, with saturation past it)")
         report.actuator = actuator_limit_check(plant, sol)
@@ -594,6 +788,25 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
     if plots:
         report.plots = write_plots(plant, sol, plots, title=_plot_title(report))
     return report
+
+
+def _robust_design(problem: Problem, settings: DesignSettings, plant: DesignPlant, say):
+    """The robust design over the requested set (:mod:`.robust`): one gain set, one Lyapunov matrix
+    per plant, the worst h2 minimised (``optimise_robust``); and the nominal plant's own optimum,
+    evaluated on every plant beside it. Returns (solution, per-plant rows, design plants, plant set)."""
+    from .design import optimise_robust
+    from .robust import check_settings, comparison_rows, robust_problems
+
+    check_settings(settings)
+    plant_set = robust_problems(problem, settings.robust_g2)
+    say(f"robust design over {len(plant_set)} plants: {plant_set.what} (one gain set)")
+    plants = [plant if i == plant_set.nominal else design_plant(q, settings) for i, q in enumerate(plant_set.problems)]
+    sol, rows = optimise_robust(plants, settings, progress=say)
+    sol.outputs = plant.outputs
+    say("the nominal design (the nominal plant's own optimum) on every plant of the set")
+    nominal = optimise_gains(plant, settings)
+    rows = comparison_rows(plant_set, plants, rows, nominal.K if nominal.success else None, settings)
+    return sol, rows, plants, plant_set
 
 
 def _certify_active_margin(A_cl: np.ndarray, alpha: float) -> Certificate:

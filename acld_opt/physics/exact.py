@@ -59,7 +59,28 @@ boundary condition:
   ``u3 = w' = 0`` at both ends), so it enters as the composite
   ``D = D3 + Df + d^2 K3 Kf/(K3 + Kf)`` (complex with Ef (1 + i etaf)) and ``m += rhof hf``.
   The roots are continued from the lossless ones in one parameter t in [0, 1] with every loss
-  factor (core, base, layer) at t times its value.
+  factor (core, base, layer) at t times its value. A material free layer (``free_layer.material``)
+  takes ``D`` at its E*(omega): at the given frequency in :func:`harmonic_response`, at each mode's
+  own frequency in :func:`natural_frequencies` (the same self-consistent iteration as a core's).
+* a core with a Young's modulus (``core.young_ratio`` = E2/G2 = 2 (1 + nu) > 0): its axial
+  displacement is linear through its thickness between the faces ``u3 - h3/2 w'`` and
+  ``u1 + h1/2 w'``, so Pi gains ``1/2 int E2 h2 [(a.z)^2 + (c.z)^2/12] dx`` with
+  ``z = (u1', u3', w'')``, ``a = (1/2, 1/2, (h1 - h3)/4)`` (the core's mid-plane strain) and
+  ``c = (1, -1, (h1 + h3)/2)`` (h2 times its strain gradient). The section is
+  ``(N1 + K1 eps, N3, M) = Ks z`` with ``Ks = diag(K1, K3, D) + E2 h2 (a a^T + c c^T/12)`` and
+  ``E2 = E2r g h2`` (complex with the core). The first variation gives
+  ``N1' = tau - chi lambda rho1 h1 u1``, ``N3' = -tau - chi lambda rho3 h3 u3`` and
+  ``M'' - h tau' = lambda m w + p/b``, with the boundary terms
+  ``[N1 du1 + N3 du3 + M dw' - Q dw]``, ``Q = M' - h tau``. They are those above with the
+  resultants read through Ks (:meth:`_Model.resultants`): ``N1 = 0`` or ``u1 = 0``, ``N3 = 0``,
+  ``M = ...``, ``Q = ...``, and at a tied tip ``N1 + N3 = 0`` and ``M - h N1 = ...``. The 8 states
+  stay. The axial equations give ``(u1'', u3'')`` and, with their derivatives, Ks gives ``w''''``.
+  A point force makes ``w'''`` jump by ``P/b (Ks^-1)_ww``. Patch problems refuse such a core
+  (schema.validate).
+* a free layer under a treated beam (on the base's other face, strain ``u3' + df w''``,
+  ``df = (h3 + hf)/2``) joins the same section: ``Ks += Ef hf bf bf^T + Ef hf^3/12 e_w e_w^T`` with
+  ``bf = (0, 1, df)``, so ``N3`` and ``M`` carry it (``m += rhof hf``; Ef (1 + i t etaf) under the
+  continuation).
 * point force ``P`` at an interior station ``x_P`` (work ``P w(x_P)``): the
   shear resultant jumps, ``Q(x_P+) - Q(x_P-) = P/b``; ``tau`` is continuous
   (``theta`` is), so ``w'''`` jumps by ``P/(b D)`` and every other state is
@@ -67,6 +88,51 @@ boundary condition:
   equation of the segment that holds ``x_P``, propagated over the rest of that
   segment only (bounded growth); ``x_P = L`` on a clamped-free beam is the
   tip force.
+
+Partial treatments (``problem.patches``)
+----------------------------------------
+The span is cut at every patch end into uniform pieces. A bare piece (base only) has the states
+``[w, w', w'', w''', u3, u3']`` with ``D3 w'''' - lambda m3 w = p/b`` and ``N3' = 0`` (patch
+problems have no axial inertia); a piece under patch k has the states and equations above with
+that patch's layers (``K1, D, h, m, g`` of patch k; its strain ``eps_k``). The functional is the
+sum of the pieces' functionals; ``w``, ``w'`` and the base's ``u3`` are one field over the whole
+span, while each constraining layer's ``u1`` lives on its own patch only. The boundary terms of a
+piece, ``[N1 du1 + N3 du3 + D w'' dw' - Q dw]`` at its ends (no ``N1`` term on a bare piece),
+therefore give at a junction x_j between a left piece a and a right piece b
+
+    (N3_a - N3_b) du3 + (D_a w''_a - D_b w''_b) dw' - (Q_a - Q_b) dw
+        + N1_a du1_a(x_j) - N1_b du1_b(x_j) = 0
+
+with ``du3, dw', dw`` common to both sides and the layers' ``du1_a(x_j)``, ``du1_b(x_j)``
+independent of everything else. Hence at every junction:
+
+* ``w``, ``w'``, ``u3`` continuous (essential);
+* ``N1 = 0`` at each patch end that meets the junction (``u1' = eps_k``: a layer end away from a
+  wall is free; ``root = "clamped"`` exists only at x = 0 and ``tip = "tied"`` only at x = L,
+  where the conditions of the uniform beam above apply to that end);
+* ``N3 = K3 u3'`` continuous (with ``N1 = 0`` the base carries the whole axial force, which is
+  also why no net-force row like the tied tip's appears);
+* the section moment continuous. Written as the total moment about the base's mid-plane it is
+  ``M = D w'' - h N1`` on a treated piece: the layer force ``N1`` at lever arm ``h`` in the sign
+  of ``theta = u1 - u3 + h w'`` (the same grouping as at the tied tip, where ``du1 = du3 - h dw'``
+  turns ``N1 du1 + D w'' dw'`` into ``N1 du3 + (D w'' - h N1) dw'``), and ``D3 w''`` on a bare one.
+  With ``N1 = 0`` at the junction this is ``D_a w''_a = D_b w''_b``; the rows keep the ``-h N1``
+  term, so the moment row holds as the total-moment balance whatever the layer row;
+* the shear resultant ``Q = D w''' - h tau`` (treated) / ``D3 w'''`` (bare) continuous, so
+  ``w'''`` jumps by the core's ``h tau`` at a patch end (the shear-lag end stress).
+
+A junction of a bare piece and a patch has 7 rows, two patches meeting at one x have 8 (their
+own layer rows each); with the outer ends' ``n/2`` rows the system is square. The outer ends use
+the rows listed above for the piece that touches them (bare: ``w = 0`` or ``D3 w''`` / ``w'``
+rows as for the bare beam, ``u3(0) = 0``, and ``u3(L) = 0`` clamped-clamped, else ``N3(L) = 0``).
+Every piece has its own multiple-shooting sub-segments; all continuity blocks have an even size,
+so eliminating them leaves the determinant of the end and junction rows acting on
+``[y_s(start)]`` with ``y_s(end) = Phi_s y_s(start)``, independent of the numbers of sub-segments
+(the sign scan sees no spurious changes). The roots are continued in one parameter t in [0, 1]
+with every patch's core at ``G2_k (1 + i t eta_k)`` and the base at ``E3 (1 + i t eta3)``.
+Frequency-dependent patch cores are refused by :func:`natural_frequencies` (a
+:class:`~acld_opt.problem.schema.ProblemError` naming ``[[patch]] k core material``) and taken at
+the given frequency by :func:`harmonic_response`.
 
 Numerics
 --------
@@ -111,7 +177,7 @@ import scipy.linalg as sla
 import scipy.linalg.lapack as _lapack
 from scipy.optimize import brentq
 
-from ..problem.schema import Problem, load_position
+from ..problem.schema import Problem, ProblemError, load_position, validate
 
 __all__ = [
     "ExactModes",
@@ -177,9 +243,10 @@ class FieldResponse:
         Transverse displacement [m] and its derivatives [-, 1/m, 1/m^2].
     u1, u1_x, u3, u3_x : ndarray
         Axial displacements of layers 1 and 3 [m] and their strains [-]
-        (zeros for a bare beam).
+        (zeros for a bare beam; ``u1`` zero off the patches of a ``[[patch]]`` problem, a
+        station on a patch end belonging to the piece on its right).
     gamma : ndarray
-        Core shear strain ``(u1 - u3 + h w_x)/h2`` [-] (zeros for a bare beam).
+        Core shear strain ``(u1 - u3 + h w_x)/h2`` [-] (zeros for a bare beam or piece).
     tip_deflection, tip_slope : float or complex
         ``w(L)`` [m] and ``w_x(L)`` [-], taken from the end state (independent
         of ``x``).
@@ -287,6 +354,16 @@ class _Model:
             )
             self.kappa_axial = self.L * math.sqrt(max(r1 / E1, r3 / E3))
             self.E1h1_3 = E1 * h1**3
+            # A core with a Young's modulus E2 = E2r G2 (E2r = 2 (1 + nu); 0: shear only) adds its own
+            # extension and bending to the section (see the module docstring).
+            self.h1, self.E2r = h1, float(getattr(core, "young_ratio", 0.0) or 0.0)
+            # A free layer on the base's other face (z < 0, strain u3' + (h3 + hf)/2 w'') joins the
+            # section the same way; Ef_now is its modulus, complex under with_loss.
+            if self.free:
+                self.Ef, self.hf = float(free.youngs_modulus), float(free.thickness)
+                self.Ef_now = self.Ef
+                self.m += float(free.density) * self.hf
+            self.sectioned = bool(self.E2r) or self.free
 
     def _bending_stiffness(self, E3, Ef):
         """D of the bare beam with its free layer at moduli E3, Ef (real or complex)."""
@@ -305,10 +382,21 @@ class _Model:
         if self.treated:
             out.K3 = E3 * self.h3
             out.D = (self.E1h1_3 + E3 * self.h3**3) / 12.0
+            if self.free:
+                out.Ef_now = self.Ef * (1.0 + 1j * t * self.etaf)
         elif self.free:
             out.D = self._bending_stiffness(E3, self.Ef * (1.0 + 1j * t * self.etaf))
         else:
             out.D = E3 * self.h3**3 / 12.0
+        return out
+
+    def with_layer_modulus(self, Ef) -> "_Model":
+        """A copy of a bare beam with its free layer at the complex modulus Ef [Pa] (a material
+        layer's E*(omega)) and the base at E3 (1 + i eta3)."""
+        import copy
+
+        out = copy.copy(self)
+        out.D = self._bending_stiffness(self.E3 * (1.0 + 1j * self.eta3), complex(Ef))
         return out
 
     # -- state scaling (balancing) ----------------------------------------
@@ -340,6 +428,58 @@ class _Model:
             return 0.0
         return self.G2 * (1.0 + 1j * eta) / self.h2 if eta else self.G2 / self.h2
 
+    # -- a core with a Young's modulus --------------------------------------
+    def section(self, g):
+        """The 3 x 3 section stiffness Ks: (N1 + K1 eps, N3, M) = Ks (u1', u3', w'') with the core's
+        E2 h2 = E2r g h2^2 (complex with g) in its extension a.z and bending c.z / h2."""
+        E2h2 = self.E2r * g * self.h2**2
+        a = np.array([0.5, 0.5, 0.25 * (self.h1 - self.h3)])
+        c = np.array([1.0, -1.0, 0.5 * (self.h1 + self.h3)])
+        Ef = self.Ef_now if self.free else 0.0
+        diag = np.diag(np.array([self.K1, self.K3, self.D], dtype=np.result_type(self.D, self.K3, g, Ef)))
+        Ks = diag + E2h2 * (np.outer(a, a) + np.outer(c, c) / 12.0)
+        if self.free:  # the free layer: extension Ef hf (bf.z)^2, bf = (0, 1, (h3 + hf)/2), and its own bending
+            bf = np.array([0.0, 1.0, 0.5 * (self.h3 + self.hf)])
+            Ks = Ks + Ef * self.hf * np.outer(bf, bf)
+            Ks[2, 2] += Ef * self.hf**3 / 12.0
+        return Ks
+
+    def _axial_rows(self, lam, g, Ks):
+        """Rows of (u1'', u3'') over the states: the layers' axial equations N1' = tau - chi lambda
+        rho1 h1 u1, N3' = -tau - chi lambda rho3 h3 u3 solved for them."""
+        e, chi = np.eye(self.n), self.chi
+        theta = e[_U1] - e[_U3] + self.h * e[_W1]
+        rhs = np.array([g * theta - chi * lam * self.r1h1 * e[_U1] - Ks[0, 2] * e[_W3],
+                        -g * theta - chi * lam * self.r3h3 * e[_U3] - Ks[1, 2] * e[_W3]])  # fmt: skip
+        return np.linalg.solve(Ks[:2, :2], rhs)
+
+    def _young_ode(self, lam, g, A, f):
+        """Rows u1'', u3'' and w'''' of a core with a Young's modulus: the axial equations, their
+        derivatives and M'' - h tau' = lambda m w + p/b, solved through Ks."""
+        Ks, e, chi, h = self.section(g), np.eye(self.n), self.chi, self.h
+        A[[_V1, _V3]] = self._axial_rows(lam, g, Ks)
+        dtheta = e[_V1] - e[_V3] + h * e[_W2]
+        rhs = np.array([g * dtheta - chi * lam * self.r1h1 * e[_V1], -g * dtheta - chi * lam * self.r3h3 * e[_V3],
+                        h * g * dtheta + lam * self.m * e[_W]])  # fmt: skip
+        A[_W3] = np.linalg.solve(Ks, rhs)[2]
+        f[_W3] = np.linalg.inv(Ks)[2, 2] / self.b
+        A[_U1, _V1] = A[_U3, _V3] = 1.0
+
+    def resultants(self, g):
+        """Rows over the states of N1 + K1 eps, N3, M and the shear resultant Q = M' - h tau (its
+        lambda coefficient separately): (N1, N3, M, Q0, Ql)."""
+        n, h = self.n, self.h
+        e = np.eye(n)
+        theta = e[_U1] - e[_U3] + h * e[_W1]
+        if not self.sectioned:
+            return (self.K1 * e[_V1], self.K3 * e[_V3], self.D * e[_W2], self.D * e[_W3] - h * g * theta,
+                    np.zeros(n))  # fmt: skip
+        Ks = self.section(g)
+        N1, N3, M = (Ks[i, 0] * e[_V1] + Ks[i, 1] * e[_V3] + Ks[i, 2] * e[_W2] for i in range(3))
+        dM = [Ks[2, 0] * r[0] + Ks[2, 1] * r[1] + Ks[2, 2] * e[_W3]
+              for r in (self._axial_rows(0.0, g, Ks), self._axial_rows(1.0, g, Ks))]  # fmt: skip
+        return N1, N3, M, dM[0] - h * g * theta, dM[1] - dM[0]
+
     # -- ODE ---------------------------------------------------------------
     def ode(self, lam, g, S):
         """Scaled ``(A_hat, f_hat)`` for ``d y_hat / d xi``
@@ -355,7 +495,11 @@ class _Model:
         A[_W, _W1] = A[_W1, _W2] = A[_W2, _W3] = 1.0
         A[_W3, _W] = lam * m / D
         f[_W3] = 1.0 / (self.b * D)
-        if self.treated:
+        if self.treated and self.sectioned:
+            f = f.astype(np.result_type(f, g, D))
+            A = A.astype(np.result_type(A, g, D))
+            self._young_ode(lam, g, A, f)
+        elif self.treated:
             h, K1, K3, chi = self.h, self.K1, self.K3, self.chi
             A[_W3, _V1] = h * g / D
             A[_W3, _V3] = -h * g / D
@@ -415,10 +559,14 @@ class _Model:
                 BL[1, _W1] = 1.0
             return B0, BL, B0l, BLl, R0, RL
 
-        h, K1, K3 = self.h, self.K1, self.K3
+        h, K1 = self.h, self.K1
         # theta = u1 - u3 + h w'
         theta = np.zeros(n)
         theta[_U1], theta[_U3], theta[_W1] = 1.0, -1.0, h
+        # the layers' forces, the moment and the shear resultant (with a core's extension and bending)
+        N1, N3, Mom, Q0, Ql = self.resultants(g)
+        if np.iscomplexobj(Ql):
+            B0l, BLl = B0l.astype(complex), BLl.astype(complex)
         if sup == "clamped-free":
             B0[0, _W] = 1.0
             B0[1, _W1] = 1.0
@@ -426,42 +574,40 @@ class _Model:
             if self.root == "clamped":
                 B0[3, _U1] = 1.0
             else:
-                B0[3, _V1] = K1
+                B0[3, :] = N1
                 R0[3, _EPS] = K1
-            # shear: D w''' - h tau + lambda Mt/b w = -F/b
-            BL[3, _W3] = D
-            BL[3, :] -= h * g * theta
-            BLl[3, _W] = self.Mt / b
+            # shear: Q + lambda Mt/b w = -F/b
+            BL[3, :] = Q0
+            BLl[3, :] = Ql
+            BLl[3, _W] += self.Mt / b
             RL[3, _F] = -1.0 / b
             if self.tip == "free":
-                BL[0, _V1] = K1
+                BL[0, :] = N1
                 RL[0, _EPS] = K1
-                BL[1, _V3] = K3
-                BL[2, _W2] = D
+                BL[1, :] = N3
+                BL[2, :] = Mom
                 BLl[2, _W1] = -self.Jt / b
                 RL[2, _M] = 1.0 / b
             else:  # tied
                 BL[0, :] = theta
-                BL[1, _V1] = K1
-                BL[1, _V3] = K3
+                BL[1, :] = N1 + N3
                 RL[1, _EPS] = K1
-                BL[2, _W2] = D
-                BL[2, _V1] = -h * K1
+                BL[2, :] = Mom - h * N1
                 BLl[2, _W1] = -self.Jt / b
                 RL[2, _M] = 1.0 / b
                 RL[2, _EPS] = -h * K1
         elif sup == "pinned-pinned":
             B0[0, _W] = 1.0
             B0[1, _U3] = 1.0
-            B0[2, _W2] = D
-            B0[3, _V1] = K1
+            B0[2, :] = Mom
+            B0[3, :] = N1
             R0[3, _EPS] = K1
             BL[0, _W] = 1.0
-            BL[1, _W2] = D
+            BL[1, :] = Mom
             RL[1, _M] = 1.0 / b
-            BL[2, _V1] = K1
+            BL[2, :] = N1
             RL[2, _EPS] = K1
-            BL[3, _V3] = K3
+            BL[3, :] = N3
         else:  # clamped-clamped
             B0[0, _W] = 1.0
             B0[1, _W1] = 1.0
@@ -469,7 +615,7 @@ class _Model:
             if self.root == "clamped":
                 B0[3, _U1] = 1.0
             else:
-                B0[3, _V1] = K1
+                B0[3, :] = N1
                 R0[3, _EPS] = K1
             BL[0, _W] = 1.0
             BL[1, _W1] = 1.0
@@ -477,7 +623,7 @@ class _Model:
             if self.tip == "tied":
                 BL[3, :] = theta  # = u1(L) given u3(L) = w'(L) = 0
             else:
-                BL[3, _V1] = K1
+                BL[3, :] = N1
                 RL[3, _EPS] = K1
         return B0, BL, B0l, BLl, R0, RL
 
@@ -514,7 +660,13 @@ class _Model:
         j = int(min(max(math.ceil(xi * N) - 1, 0), N - 1))
         rem = max((j + 1) / N - xi, 0.0)
         J = np.zeros(self.n, dtype=complex if np.iscomplexobj(self.D) else float)
-        J[_W3] = P / (self.b * self.D)
+        if self.treated and self.sectioned:
+            # Q = M' - h tau jumps by P/b; with the core's extension and bending M' is w''' / (Ks^-1)_ww
+            # plus terms in the continuous states
+            J = J.astype(np.result_type(J, g))
+            J[_W3] = P / self.b * np.linalg.inv(self.section(g))[2, 2]
+        else:
+            J[_W3] = P / (self.b * self.D)
         Jh = J / S
         return j, sla.expm(Ah * rem) @ Jh, xi, Jh
 
@@ -665,6 +817,8 @@ def _response(model: _Model, y, yL, x) -> FieldResponse:
 
 
 def _check_loads(model: _Model, strain, tip_force, line_load, tip_moment):
+    if np.ndim(strain) != 0:
+        raise ValueError("strain: give one value (one per patch is for problems with [[patch]] treatments)")
     if strain != 0 and not model.treated:
         raise ValueError("strain input needs a constraining layer (bare beam has none)")
     if tip_force != 0 and model.supports != "clamped-free":
@@ -716,8 +870,9 @@ def static_response(
     ----------
     problem : Problem
         Beam data (SI).
-    strain : float
-        Uniform piezo induced strain eps [-].
+    strain : float or sequence of float
+        Uniform piezo induced strain eps [-]; with ``[[patch]]`` treatments one value for every
+        patch or one per patch (``problem.patches`` order).
     tip_force : float
         Transverse force F at x = L [N] (clamped-free only).
     line_load : float
@@ -738,6 +893,8 @@ def static_response(
     FieldResponse
         Real fields.
     """
+    if getattr(problem, "patches", ()):
+        return _patched_static(problem, strain, tip_force, line_load, tip_moment, point_force, position, x)
     model = _Model(problem)
     loads = _check_loads(model, strain, tip_force, line_load, tip_moment)
     point = _point(model, problem, point_force, position)
@@ -746,12 +903,30 @@ def static_response(
     return _response(model, y, yL, xs)
 
 
-def tip_strain_sensitivity(problem: Problem) -> float:
+def tip_strain_sensitivity(problem: Problem, *, patch: int | None = None):
     """Static tip sensitivity ``c = dw(L)/d eps`` [m per unit strain].
 
     Only for treated clamped-free beams (elsewhere w(L) = 0 or there is no
     strain input).
+
+    Parameters
+    ----------
+    problem : Problem
+        Beam data (SI).
+    patch : int, optional
+        With ``[[patch]]`` treatments: the index (from 0, in ``problem.patches`` order) of the
+        patch whose unit strain is applied (the others at zero).
+
+    Returns
+    -------
+    float or ndarray
+        ``c`` [m]; for a patch problem without ``patch``, one ``c_k`` per patch (``w(L)`` for
+        strains ``eps_k`` is ``sum_k c_k eps_k``).
     """
+    if getattr(problem, "patches", ()):
+        return _patched_sensitivity(problem, patch)
+    if patch is not None:
+        raise ValueError("patch: only for problems with [[patch]] treatments")
     model = _Model(problem)
     if not model.treated:
         raise ValueError("tip_strain_sensitivity needs a constraining layer")
@@ -783,7 +958,8 @@ def harmonic_response(
     omega : float
         Angular frequency [rad/s], >= 0.
     strain, tip_force, line_load, tip_moment, point_force : float
-        Amplitudes of eps [-], F [N], p [N/m], M_tip [N m], P [N] (all in phase).
+        Amplitudes of eps [-], F [N], p [N/m], M_tip [N m], P [N] (all in phase); ``strain``
+        may be one value per patch (as in :func:`static_response`).
     position : float, optional
         x_P [m] of ``point_force`` (default: as in :func:`static_response`).
     core : {"complex", "kelvin-voigt"}, optional
@@ -792,8 +968,10 @@ def harmonic_response(
         ``core.reference_frequency``; equals the static response at
         omega -> 0).  Default: ``problem.core.model``; a core with a material
         (``problem.core.material``) takes its modulus G*(omega) at this omega.
-    modulus : complex, optional
-        The core's complex shear modulus G* [Pa] at this frequency (overrides ``core``).
+    modulus : complex or sequence of complex, optional
+        The core's complex shear modulus G* [Pa] at this frequency (overrides ``core``); with
+        ``[[patch]]`` treatments one value for every patch or one per patch.  ``core`` and the
+        default apply to each patch's own core.
     x : array_like, optional
         Stations in [0, L] [m]; default ``linspace(0, L, 201)``.
 
@@ -802,12 +980,15 @@ def harmonic_response(
     FieldResponse
         Complex amplitudes.
     """
-    model = _Model(problem)
-    loads = _check_loads(model, strain, tip_force, line_load, tip_moment)
-    point = _point(model, problem, point_force, position)
     omega = float(omega)
     if omega < 0:
         raise ValueError("omega must be >= 0")
+    if getattr(problem, "patches", ()):
+        loads = (strain, tip_force, line_load, tip_moment)
+        return _patched_harmonic(problem, omega, loads, point_force, position, core, x, modulus)
+    model = _Model(problem)
+    loads = _check_loads(model, strain, tip_force, line_load, tip_moment)
+    point = _point(model, problem, point_force, position)
     xs = _stations(model, x)
     if model.treated and modulus is not None:
         g = complex(modulus) / model.h2
@@ -827,7 +1008,11 @@ def harmonic_response(
         g = complex(g)
     else:
         g = 0.0
-    model = model.with_loss(1.0)  # the base's and a free layer's E (1 + i eta)
+    fl = getattr(problem, "free_layer", None)
+    if model.free and getattr(fl, "material", None) is not None:  # a material free layer at E*(omega)
+        model = model.with_layer_modulus(complex(fl.modulus(omega)))
+    else:
+        model = model.with_loss(1.0)  # the base's and a free layer's E (1 + i eta)
     y, yL = model.solve_forced(complex(omega**2), g, loads, xs, point)
     return _response(model, y, yL, xs)
 
@@ -1002,7 +1187,9 @@ def natural_frequencies(problem: Problem, count: int = 5, *, loss: bool = True) 
     count : int
         Number of eigenvalues (lowest first).
     loss : bool
-        False: real core modulus G2 (loss factors exactly 0).
+        False: real core modulus G2 (loss factors exactly 0).  With ``[[patch]]`` treatments
+        every patch's core is at its own constant ``G2 (1 + i eta)`` (a frequency-dependent
+        patch core is refused with a ProblemError naming ``[[patch]] k core material``).
 
     Returns
     -------
@@ -1012,9 +1199,13 @@ def natural_frequencies(problem: Problem, count: int = 5, *, loss: bool = True) 
     """
     if count < 1:
         raise ValueError("count must be >= 1")
+    if getattr(problem, "patches", ()):
+        return _patched_modes(problem, count, loss)
     model = _Model(problem)
     if loss and model.treated and problem.core.material is not None and problem.core.frequency_dependent:
         return _nonlinear_modes(problem, model, count)
+    if loss and model.free and getattr(problem.free_layer, "frequency_dependent", False):
+        return _nonlinear_layer_modes(problem, model, count)
     eta = model.eta if (loss and model.treated) else 0.0
     if eta == 0.0 and not (loss and model.layer_loss):
         lam = _real_roots(model, count).astype(complex)
@@ -1041,8 +1232,9 @@ def _roots_at(problem: Problem, G: complex, count: int) -> np.ndarray:
     """The lowest ``count`` eigenvalues with the core's modulus held at the complex constant G."""
     import dataclasses
 
+    nu = problem.core.young_ratio / 2.0 - 1.0 if problem.core.young_ratio else None  # a Young's core keeps its E2/G2
     core = dataclasses.replace(problem.core, shear_modulus=G.real, loss_factor=G.imag / G.real, material=None,
-                               temperature=None)  # fmt: skip
+                               temperature=None, poisson_ratio=nu)  # fmt: skip
     model = _Model(dataclasses.replace(problem, core=core))
     lam0 = _real_roots(model, count + 1)
     lossy = model.eta > 0 or model.layer_loss
@@ -1057,8 +1249,38 @@ def _nonlinear_modes(problem: Problem, model: _Model, count: int) -> ExactModes:
     to its neighbours), and omega by secant steps on F(omega) = sqrt(Re lambda(G(omega))) - omega
     (a fixed-point step first and whenever a secant step is not usable)."""
     mat, T, h2 = problem.core.material, problem.core.temperature, model.h2
-    G = lambda w: complex(mat.shear_modulus(w, T))
-    nominal = _roots_at(problem, complex(problem.core.shear_modulus * (1 + 1j * problem.core.loss_factor)), count + 1)
+    nominal = complex(problem.core.shear_modulus * (1 + 1j * problem.core.loss_factor))
+    return _self_consistent_modes(lambda w: complex(mat.shear_modulus(w, T)), nominal,
+                                  lambda G, k: _roots_at(problem, G, k),
+                                  lambda G: (model.with_loss(1.0), G / h2), count)  # fmt: skip
+
+
+def _layer_roots_at(problem: Problem, E: complex, count: int) -> np.ndarray:
+    """The lowest ``count`` eigenvalues with the free layer's modulus held at the complex constant E."""
+    import dataclasses
+
+    fl = dataclasses.replace(problem.free_layer, youngs_modulus=E.real, loss_factor=E.imag / E.real, material=None,
+                             temperature=None, poisson_ratio=None)  # fmt: skip
+    model = _Model(dataclasses.replace(problem, free_layer=fl))
+    lam = _continue_in_eta(model, _real_roots(model, count + 1), 0.0)
+    return lam[np.argsort(lam.real)][:count]
+
+
+def _nonlinear_layer_modes(problem: Problem, model: _Model, count: int) -> ExactModes:
+    """Each mode with a material free layer at E*(omega_n) of its own frequency (as
+    :func:`_nonlinear_modes`; ``core_modulus`` holds the layer's E(omega_n))."""
+    fl = problem.free_layer
+    nominal = complex(fl.youngs_modulus * (1 + 1j * fl.loss_factor))
+    return _self_consistent_modes(lambda w: complex(fl.modulus(w)), nominal,
+                                  lambda E, k: _layer_roots_at(problem, E, k),
+                                  lambda E: (model.with_layer_modulus(E), 0.0), count)  # fmt: skip
+
+
+def _self_consistent_modes(law, nominal_modulus: complex, roots_at, at, count: int) -> ExactModes:
+    """The loop of :func:`_nonlinear_modes` for a modulus ``law(omega)``: ``roots_at(X, k)`` the lowest
+    k roots with the modulus held at X, ``at(X)`` the (model, g) whose determinant has them."""
+    G = law
+    nominal = roots_at(nominal_modulus, count + 1)
     lam_out = np.empty(count, dtype=complex)
     g_out = np.empty(count, dtype=complex)
     its, ok = np.zeros(count, int), np.zeros(count, bool)
@@ -1069,9 +1291,10 @@ def _nonlinear_modes(problem: Problem, model: _Model, count: int) -> ExactModes:
         for k in range(1, _NEP_MAXITER + 1):
             g = G(w)
             gap = min(abs(lam - nominal[i]) for i in range(count + 1) if i != j) if count > 0 else abs(lam)
-            new, good = _secant_complex(model.with_loss(1.0), lam, g / h2)
+            at_model, at_g = at(g)
+            new, good = _secant_complex(at_model, lam, at_g)
             if not good or abs(new - lam) > 0.2 * gap or not new.real > 0:
-                new = _roots_at(problem, g, j + 1)[j]
+                new = roots_at(g, j + 1)[j]
             lam = new
             wn = math.sqrt(lam.real)
             F = wn - w
@@ -1095,3 +1318,536 @@ def _nonlinear_modes(problem: Problem, model: _Model, count: int) -> ExactModes:
         iterations=its,
         converged=ok,
     )
+
+
+# --------------------------------------------------------------------------
+# partial treatments ([[patch]]): piecewise-uniform beams
+# --------------------------------------------------------------------------
+class _BareSegment:
+    """A bare piece of the base between patches, states ``[w, w', w'', w''', u3, u3']``."""
+
+    n = 6
+    patch = None
+
+    def __init__(self, start, end, E3, h3, r3, b):
+        self.start, self.end, self.ell = float(start), float(end), float(end - start)
+        self.E3, self.h3, self.b = E3, h3, b
+        self.m = r3 * h3
+        self._stiffness(E3)
+
+    def _stiffness(self, E3):
+        self.D = E3 * self.h3**3 / 12.0
+        self.K3 = E3 * self.h3
+
+    def with_loss(self, E3):
+        import copy
+
+        out = copy.copy(self)
+        out._stiffness(E3)
+        return out
+
+    def scale(self, k, href):
+        return np.array([1.0, k, k * k, k**3, href * k, href * k * k])
+
+    def ode(self, lam, g, S):
+        """Scaled ``(A_hat, f_hat)`` over the local coordinate ``(x - start)/ell`` (N3' = 0)."""
+        cplx = np.iscomplexobj(lam) or np.iscomplexobj(self.D)
+        A = np.zeros((6, 6), dtype=complex if cplx else float)
+        f = np.zeros(6, dtype=complex if np.iscomplexobj(self.D) else float)
+        A[_W, _W1] = A[_W1, _W2] = A[_W2, _W3] = A[4, 5] = 1.0
+        A[_W3, _W] = lam * self.m / self.D
+        f[_W3] = 1.0 / (self.b * self.D)
+        return self.ell * (A * S[None, :]) / S[:, None], self.ell * f / S
+
+    def section(self, g):
+        """Rows (on this piece's states) of ``w, w', M, Q, u3, N3`` and their constants per unit
+        strain (none on a bare piece)."""
+        R = np.zeros((6, 6), dtype=complex if np.iscomplexobj(self.D) else float)
+        R[0, _W] = R[1, _W1] = R[4, 4] = 1.0
+        R[2, _W2] = self.D
+        R[3, _W3] = self.D
+        R[5, 5] = self.K3
+        return R, np.zeros(6), None, 0.0
+
+    def end_rows(self, supports, at_root, Mt, Jt):
+        """``(B, Bl, R)``: the support's rows at x = 0 (at_root) or x = L, their lambda part and
+        loads ``[eps, F, p, M_tip]``: the bending pair and the base's axial condition (u3 = 0 at a
+        support that holds it, else N3 = 0; u3(0) = 0 always, as on the treated beam)."""
+        B = np.zeros((3, 6), dtype=np.result_type(self.D, float))
+        Bl, R = np.zeros((3, 6)), np.zeros((3, 4))
+        b, D = self.b, self.D
+        if at_root:
+            B[0, _W] = 1.0
+            if supports == "pinned-pinned":
+                B[1, _W2] = D
+            else:
+                B[1, _W1] = 1.0
+            B[2, 4] = 1.0
+            return B, Bl, R
+        if supports == "clamped-free":
+            # D w''' = -F/b - lambda Mt/b w,  D w'' = lambda Jt/b w' + M_tip/b
+            B[0, _W3], Bl[0, _W], R[0, _F] = D, Mt / b, -1.0 / b
+            B[1, _W2], Bl[1, _W1], R[1, _M] = D, -Jt / b, 1.0 / b
+        elif supports == "pinned-pinned":
+            B[0, _W] = 1.0
+            B[1, _W2], R[1, _M] = D, 1.0 / b
+        else:
+            B[0, _W] = B[1, _W1] = 1.0
+        if supports == "clamped-clamped":
+            B[2, 4] = 1.0
+        else:
+            B[2, 5] = self.K3
+        return B, Bl, R
+
+
+class _PatchSegment:
+    """A treated piece (patch ``k``): the full-length model of the patch's layers restricted to
+    ``[start, end]``; states ``[w, w', w'', w''', u1, u1', u3, u3']``."""
+
+    n = 8
+
+    def __init__(self, start, end, model: _Model, k: int):
+        self.start, self.end, self.ell = float(start), float(end), float(end - start)
+        self.model, self.patch = model, k
+        self.m, self.h, self.h2, self.G2, self.eta = model.m, model.h, model.h2, model.G2, model.eta
+
+    @property
+    def D(self):
+        return self.model.D
+
+    def with_loss(self, t):
+        import copy
+
+        out = copy.copy(self)
+        out.model = self.model.with_loss(t)
+        return out
+
+    def scale(self, k, href):
+        hk = self.h * k
+        return np.array([1.0, k, k * k, k**3, hk, hk * k, hk, hk * k])
+
+    def ode(self, lam, g, S):
+        Ah, fh = self.model.ode(lam, g, S)
+        r = self.ell / self.model.L
+        return Ah * r, fh * r
+
+    def section(self, g):
+        """Rows of ``w, w', M, Q, u3, N3`` with ``M = D w'' - h N1`` and ``Q = D w''' - h tau``, their
+        constants per unit strain of this patch, and the layer's ``N1`` row with its constant."""
+        md = self.model
+        h, K1, D = md.h, md.K1, md.D
+        R = np.zeros((6, 8), dtype=np.result_type(g, D, float))
+        R[0, _W] = R[1, _W1] = R[4, _U3] = 1.0
+        R[2, _W2], R[2, _V1] = D, -h * K1
+        R[3, _W3] = D
+        R[3, _U1], R[3, _U3], R[3, _W1] = -h * g, h * g, -h * h * g
+        R[5, _V3] = md.K3
+        c = np.zeros(6)
+        c[2] = h * K1  # M = R y + h K1 eps
+        n1 = np.zeros(8)
+        n1[_V1] = K1
+        return R, c, n1, -K1
+
+    def end_rows(self, supports, at_root, Mt, Jt, g):
+        B0, BL, B0l, BLl, R0, RL = self.model.rows(g)
+        return (B0, B0l, R0) if at_root else (BL, BLl, RL)
+
+
+def _band_from_entries(rows, cols, vals, size):
+    """LAPACK band storage of a sparse square matrix given by its entries."""
+    kl = int(np.max(rows - cols))
+    ku = int(np.max(cols - rows))
+    ab = np.zeros((kl + ku + 1, size), dtype=vals.dtype)
+    ab[ku + rows - cols, cols] = vals
+    return ab, kl, ku
+
+
+def _logdet_band(ab, kl, ku):
+    """``(phase, log|det|)`` of a banded matrix (phase = +-1 if real)."""
+    size = ab.shape[1]
+    abf = np.zeros((2 * kl + ku + 1, size), dtype=ab.dtype)
+    abf[kl:] = ab
+    lu, piv, info = (_lapack.zgbtrf if np.iscomplexobj(abf) else _lapack.dgbtrf)(abf, kl, ku)
+    if info < 0:  # pragma: no cover
+        raise RuntimeError(f"gbtrf failed (info={info})")
+    d = lu[kl + ku]
+    parity = -1.0 if (np.count_nonzero(piv != np.arange(size)) % 2) else 1.0
+    if np.any(d == 0):
+        return 0.0, -np.inf
+    if np.iscomplexobj(d):
+        ph = parity * np.exp(1j * np.sum(np.angle(d)))
+    else:
+        ph = parity * float(np.prod(np.sign(d)))
+    return ph, float(np.sum(np.log(np.abs(d))))
+
+
+def _full_length(problem: Problem, pa) -> Problem:
+    """The problem with patch ``pa``'s layers over the whole span (its coefficients and end rows)."""
+    import dataclasses
+
+    return dataclasses.replace(problem, core=pa.core, constraining_layer=pa.constraining_layer, patches=(),
+                               sensors=())  # fmt: skip
+
+
+class _Entries:
+    """Entries (and the right-hand side) of a sparse square system being assembled."""
+
+    def __init__(self, size, dtype, with_rhs):
+        self.dtype = dtype
+        self.rows, self.cols, self.vals = [], [], []
+        self.rhs = np.zeros(size, dtype=dtype) if with_rhs else None
+
+    def entries(self, rows, cols, vals):
+        self.rows.append(np.ravel(rows))
+        self.cols.append(np.ravel(cols))
+        self.vals.append(np.ravel(vals).astype(self.dtype))
+
+    def put(self, r0, c0, block, rhs):
+        """A dense block at (r0, c0) and its right-hand side (None: leave it); returns the next row."""
+        rr, cc = np.indices(block.shape)
+        self.entries(r0 + rr, c0 + cc, block)
+        if rhs is not None and self.rhs is not None:
+            self.rhs[r0 : r0 + len(rhs)] = rhs
+        return r0 + block.shape[0]
+
+    def band(self, size):
+        return _band_from_entries(np.concatenate(self.rows), np.concatenate(self.cols), np.concatenate(self.vals),
+                                  size)  # fmt: skip
+
+
+class _Patched:
+    """A beam with ``[[patch]]`` treatments: uniform pieces joined at the patch ends (internal).
+
+    Offers the interface of :class:`_Model` that the root finders use (``L``, ``D``, ``m``,
+    ``g_of``, ``sigma``, ``logdet``, ``with_loss``, ``layer_loss``); ``g`` is the array of the
+    patches' ``G*/h2`` and the loss parameter ``t`` in [0, 1] scales every loss factor at once.
+    """
+
+    def __init__(self, problem: Problem):
+        validate(problem)
+        beam, base = problem.beam, problem.base
+        self.supports = beam.supports
+        self.L, self.b = float(beam.length), float(beam.width)
+        self.Mt = float(beam.tip_mass or 0.0)
+        self.Jt = float(beam.tip_rotary_inertia or 0.0)
+        self.E3 = float(base.youngs_modulus)
+        self.eta3 = float(getattr(base, "loss_factor", 0.0) or 0.0)
+        self.patches = problem.patches
+        self.treated = True
+        order = sorted(range(len(self.patches)), key=lambda k: self.patches[k].start)
+        segs, x = [], 0.0
+        h3, r3 = float(base.thickness), float(base.density)
+        for k in order:
+            pa = self.patches[k]
+            if pa.start > x:
+                segs.append(_BareSegment(x, pa.start, self.E3, h3, r3, self.b))
+            end = self.L if pa.end >= self.L * (1 - 1e-12) else float(pa.end)
+            segs.append(_PatchSegment(pa.start, end, _Model(_full_length(problem, pa)), k))
+            x = end
+        if x < self.L:
+            segs.append(_BareSegment(x, self.L, self.E3, h3, r3, self.b))
+        self.segs = segs
+        self.breaks = np.array([s.start for s in segs] + [self.L])
+        self.href = max(s.h for s in segs if s.patch is not None)
+        self.eta = np.array([float(pa.core.loss_factor or 0.0) for pa in self.patches])
+        self.layer_loss = True  # the continuation parameter is t in [0, 1] for every loss factor
+        self.lossy = bool(self.eta3 or np.any(self.eta))
+        # the scan variable's reference: the largest uncoupled wavenumber ratio m/D over the pieces
+        j = int(np.argmax([s.m / s.D for s in segs]))
+        self.D, self.m = segs[j].D, segs[j].m
+
+    def with_loss(self, t: float) -> _Patched:
+        """A copy with the base at E3 (1 + i t eta3) (the cores are set by g)."""
+        import copy
+
+        if not self.eta3 or t == 0.0:
+            return self
+        out = copy.copy(self)
+        E3 = self.E3 * (1.0 + 1j * t * self.eta3)
+        out.segs = [s.with_loss(t) if s.patch is not None else s.with_loss(E3) for s in self.segs]
+        return out
+
+    def g_of(self, t: float) -> np.ndarray:
+        """The patches' ``G2 (1 + i t eta)/h2`` [Pa/m] (real at t = 0)."""
+        G = np.array([float(pa.core.shear_modulus) / float(pa.core.thickness) for pa in self.patches])
+        return G * (1.0 + 1j * t * self.eta) if t else G
+
+    def sigma(self, lam, g):
+        """Per-piece state scalings with one wavenumber scale ``k`` for the whole beam."""
+        kap = 1.0
+        for s in self.segs:
+            kap = max(kap, self.L * (abs(lam) * s.m / abs(s.D)) ** 0.25)
+            if s.patch is not None:
+                md = s.model
+                kap = max(kap, md.kappa_shear * math.sqrt(abs(g[s.patch]) * md.h2 / md.G2))
+        k = kap / self.L
+        return [s.scale(k, self.href) for s in self.segs]
+
+    def _g(self, s, g):
+        return g[s.patch] if s.patch is not None else 0.0
+
+    def band(self, lam, g, S, loads=None, point=None):
+        """Banded multiple-shooting matrix over all pieces.
+
+        Unknowns: the nodes of each piece in turn; rows ``[x = 0 conditions; piece 1 continuity;
+        junction 1; piece 2 continuity; ...; x = L conditions]``. Every continuity block has an
+        even number of rows and columns, so eliminating the interior nodes leaves
+        ``det = det(boundary and junction rows on [y_s(start)] with y_s(end) = Phi_s y_s(start))``
+        for any numbers of sub-segments (the scan's sign is continuous in lambda).
+
+        ``loads`` = ``(eps per patch, F, p, M_tip)``. Returns ``(ab, kl, ku, rhs, pieces)`` with
+        ``pieces`` a list of ``(offset, N, A_hat, f_hat)``.
+        """
+        segs, pieces = self.segs, self._pieces(lam, g, S)
+        size = pieces[-1][0] + segs[-1].n * (pieces[-1][1] + 1)
+        cplx = np.iscomplexobj(lam) or np.iscomplexobj(g) or any(np.iscomplexobj(s.D) for s in segs)
+        out = _Entries(size, complex if cplx else float, loads is not None)
+        eps = np.zeros(len(self.patches)) if loads is None else np.asarray(loads[0], dtype=float)
+        ext = np.zeros(4) if loads is None else np.array([0.0, loads[1], loads[2], loads[3]])
+        r = out.put(0, pieces[0][0], *self._end_block(0, True, lam, g, S, eps, ext))
+        for s, seg in enumerate(segs):
+            r = self._continuity(out, r, s, pieces[s], S[s], ext[_P], point if loads is not None else None)
+            if s + 1 < len(segs):
+                o, N = pieces[s][0], pieces[s][1]
+                blk_a, blk_b, val = self._junction(seg, segs[s + 1], g, S[s], S[s + 1], eps)
+                out.put(r, pieces[s + 1][0], blk_b, None)
+                r = out.put(r, o + seg.n * N, blk_a, val)
+        o, N = pieces[-1][0], pieces[-1][1]
+        r = out.put(r, o + segs[-1].n * N, *self._end_block(len(segs) - 1, False, lam, g, S, eps, ext))
+        if r != size:  # pragma: no cover - the row count is fixed by the piece sizes
+            raise RuntimeError(f"patch system has {r} rows for {size} unknowns")
+        ab, kl, ku = out.band(size)
+        return ab, kl, ku, out.rhs, pieces
+
+    def _pieces(self, lam, g, S):
+        """Per piece ``(column offset, sub-segments N, A_hat, f_hat)``: growth <= e^2 per sub-segment."""
+        pieces, off = [], 0
+        for s, seg in enumerate(self.segs):
+            Ah, fh = seg.ode(lam, self._g(seg, g), S[s])
+            rho = float(np.max(np.abs(np.linalg.eigvals(Ah).real)))
+            N = int(min(_MAX_SEGMENTS, max(1, math.ceil(rho / _GROWTH_PER_SEGMENT))))
+            pieces.append((off, N, Ah, fh))
+            off += seg.n * (N + 1)
+        return pieces
+
+    def _end_block(self, s, at_root, lam, g, S, eps, ext):
+        """Scaled, row-normalised support rows of piece s at x = 0 or x = L and their loads."""
+        seg = self.segs[s]
+        if seg.patch is None:
+            B, Bl, R = seg.end_rows(self.supports, at_root, self.Mt, self.Jt)
+        else:
+            B, Bl, R = seg.end_rows(self.supports, at_root, self.Mt, self.Jt, self._g(seg, g))
+        c = np.max(np.abs(B * S[s]), axis=1)
+        lo = ext.copy()
+        lo[_EPS] = eps[seg.patch] if seg.patch is not None else 0.0
+        return (B + lam * Bl) * S[s] / c[:, None], (R @ lo) / c
+
+    def _continuity(self, out, r, s, piece, S, p, point):
+        """Rows ``y_{j+1} - Phi y_j = g_j`` of piece s from row r (the line load p and a point
+        force in the piece on the right-hand side); returns the next row."""
+        o, N, Ah, fh = piece
+        n = self.segs[s].n
+        Aaug = np.zeros((n + 1, n + 1), dtype=np.result_type(Ah, fh))
+        Aaug[:n, :n], Aaug[:n, n] = Ah, fh * p
+        E = sla.expm(Aaug / N)
+        a, b = np.indices((n, n))
+        jn = (np.arange(N) * n)[:, None, None]
+        out.entries(r + jn + a[None], o + jn + b[None], np.broadcast_to(-E[:n, :n], (N, n, n)))
+        out.entries(r + np.arange(n * N), o + n + np.arange(n * N), np.ones(n * N))
+        if out.rhs is not None:
+            out.rhs[r : r + n * N] = np.tile(E[:n, n], N)
+            if point is not None and point[0] != 0.0 and self._holds(s, point[1]):
+                j, prop, _, _ = self._jump(s, point, Ah, N, S)
+                out.rhs[r + j * n : r + (j + 1) * n] += prop if out.dtype is complex else prop.real
+        return r + n * N
+
+    def _junction(self, a, b, g, Sa, Sb, eps):
+        """Rows joining the end of piece a to the start of piece b: w, w', M, Q, u3 and N3
+        continuous, and N1 = 0 at each patch's end there (a free layer end)."""
+        Ra, ca, n1a, c1a = a.section(self._g(a, g))
+        Rb, cb, n1b, c1b = b.section(self._g(b, g))
+        ea = eps[a.patch] if a.patch is not None else 0.0
+        eb = eps[b.patch] if b.patch is not None else 0.0
+        rows_a, rows_b, val = [Ra], [-Rb], [cb * eb - ca * ea]
+        if n1a is not None:
+            rows_a.append(n1a[None]), rows_b.append(np.zeros((1, b.n))), val.append([-c1a * ea])
+        if n1b is not None:
+            rows_a.append(np.zeros((1, a.n))), rows_b.append(n1b[None]), val.append([-c1b * eb])
+        A, B = np.vstack(rows_a) * Sa, np.vstack(rows_b) * Sb
+        c = np.maximum(np.max(np.abs(A), axis=1), np.max(np.abs(B), axis=1))
+        return A / c[:, None], B / c[:, None], np.concatenate([np.ravel(v) for v in val]) / c
+
+    def _holds(self, s, xP):
+        """Piece s carries a point force at xP (one at a junction acts at the end of the left piece)."""
+        seg = self.segs[s]
+        return seg.start < xP <= seg.end or (s == len(self.segs) - 1 and xP > seg.end)
+
+    def _jump(self, s, point, Ah, N, S):
+        """``(sub-segment j, scaled jump propagated to node j+1, local xi_P, scaled jump)``."""
+        seg = self.segs[s]
+        P, xP = float(point[0]), float(point[1])
+        xi = min(max((xP - seg.start) / seg.ell, 0.0), 1.0)
+        j = int(min(max(math.ceil(xi * N) - 1, 0), N - 1))
+        rem = max((j + 1) / N - xi, 0.0)
+        J = np.zeros(seg.n, dtype=complex)
+        J[_W3] = P / (self.b * seg.D)
+        Jh = J / S
+        return j, sla.expm(Ah * rem) @ Jh, xi, Jh
+
+    def logdet(self, lam, g, S):
+        ab, kl, ku, _, _ = self.band(lam, g, S)
+        return _logdet_band(ab, kl, ku)
+
+    def solve_forced(self, lam, g, loads, x, point=None):
+        """States (8-column layout, zeros for u1 on bare pieces) at stations x and at x = L.
+        ``loads = (eps per patch, F, p, M_tip)``."""
+        S = self.sigma(lam, g)
+        ab, kl, ku, rhs, pieces = self.band(lam, g, S, loads=loads, point=point)
+        Y = sla.solve_banded((kl, ku), ab.astype(complex), rhs.astype(complex), check_finite=False)
+        x = np.asarray(x, dtype=float)
+        sid = np.clip(np.searchsorted(self.breaks, x, side="right") - 1, 0, len(self.segs) - 1)
+        out = np.zeros((len(x), 8), dtype=complex)
+        gam = np.zeros(len(x), dtype=complex)
+        for s, seg in enumerate(self.segs):
+            o, N, Ah, fh = pieces[s]
+            n = seg.n
+            Ys = Y[o : o + n * (N + 1)].reshape(N + 1, n)
+            if s == len(self.segs) - 1:
+                yL = Ys[N] * S[s]
+                yL_seg = seg
+            sel = np.flatnonzero(sid == s)
+            if not sel.size:
+                continue
+            ys = self._stations(seg, Ys, N, Ah, fh, loads[2], x[sel], S[s], s, point)
+            cols = [0, 1, 2, 3, _U1, _V1, _U3, _V3] if n == 8 else [0, 1, 2, 3, _U3, _V3]
+            out[np.ix_(sel, cols)] = ys
+            if seg.patch is not None:
+                gam[sel] = (ys[:, _U1] - ys[:, _U3] + seg.h * ys[:, _W1]) / seg.h2
+        full_L = np.zeros(8, dtype=complex)
+        full_L[[0, 1, 2, 3, _U1, _V1, _U3, _V3] if yL_seg.n == 8 else [0, 1, 2, 3, _U3, _V3]] = yL
+        return out, full_L, gam
+
+    def _stations(self, seg, Ys, N, Ah, fh, p, x, S, s, point):
+        n = seg.n
+        Aaug = np.zeros((n + 1, n + 1), dtype=complex)
+        Aaug[:n, :n], Aaug[:n, n] = Ah, fh * p
+        xi = np.clip((x - seg.start) / seg.ell, 0.0, 1.0)
+        j = np.clip(np.floor(xi * N + 1e-12).astype(int), 0, N)
+        d = xi - j / N
+        d[np.abs(d) < 1e-15] = 0.0
+        Ed = sla.expm(Aaug[None, :, :] * d[:, None, None])
+        Yj = np.concatenate([Ys[j], np.ones((len(xi), 1))], axis=1)
+        out = np.einsum("pab,pb->pa", Ed, Yj)[:, :n]
+        if point is not None and point[0] != 0.0 and self._holds(s, point[1]):
+            js, _, xiP, Jh = self._jump(s, point, Ah, N, S)
+            after = np.flatnonzero((j == js) & (xi > xiP))
+            if after.size:
+                out[after] += sla.expm(Ah[None, :, :] * (xi[after] - xiP)[:, None, None]) @ Jh
+        return out * S
+
+
+def _patch_loads(model: _Patched, strain, tip_force, line_load, tip_moment):
+    """``(eps per patch, F, p, M_tip)``; ``strain`` is one value for every patch or one per patch."""
+    _check_loads(model, 0.0, tip_force, line_load, tip_moment)
+    n = len(model.patches)
+    eps = np.atleast_1d(np.asarray(strain, dtype=float))
+    if eps.ndim != 1 or eps.size not in (1, n):
+        raise ValueError(f"strain: give one value (every patch) or one per patch ({n}), got shape {eps.shape}")
+    if not np.all(np.isfinite(eps)):
+        raise ValueError("strain: must be finite")
+    eps = np.full(n, eps[0]) if eps.size == 1 else eps
+    return eps, float(tip_force), float(line_load), float(tip_moment)
+
+
+def _patched_response(y, yL, gam, x, real: bool) -> FieldResponse:
+    part = (lambda a: np.array(a.real)) if real else (lambda a: np.array(a))
+    tip_w, tip_s = (float(yL[_W].real), float(yL[_W1].real)) if real else (complex(yL[_W]), complex(yL[_W1]))
+    return FieldResponse(
+        x=np.asarray(x, dtype=float),
+        w=part(y[:, _W]), w_x=part(y[:, _W1]), w_xx=part(y[:, _W2]), w_xxx=part(y[:, _W3]),
+        u1=part(y[:, _U1]), u1_x=part(y[:, _V1]), u3=part(y[:, _U3]), u3_x=part(y[:, _V3]),
+        gamma=part(gam), tip_deflection=tip_w, tip_slope=tip_s,
+    )  # fmt: skip
+
+
+def _patched_static(problem, strain, tip_force, line_load, tip_moment, point_force, position, x):
+    model = _Patched(problem)
+    loads = _patch_loads(model, strain, tip_force, line_load, tip_moment)
+    point = _point(model, problem, point_force, position)
+    xs = _stations(model, x)
+    y, yL, gam = model.solve_forced(0.0, model.g_of(0.0), loads, xs, point)
+    return _patched_response(y, yL, gam, xs, real=True)
+
+
+def _patch_core_g(problem: Problem, omega: float, core, modulus) -> np.ndarray:
+    """Each patch's ``G*/h2`` at omega: ``modulus`` (one value or one per patch), else the
+    patch's material at omega, else its complex or Kelvin-Voigt constant modulus."""
+    patches = problem.patches
+    if modulus is not None:
+        G = np.atleast_1d(np.asarray(modulus, dtype=complex))
+        if G.ndim != 1 or G.size not in (1, len(patches)):
+            raise ValueError(f"modulus: give one value or one per patch ({len(patches)}), got shape {G.shape}")
+        G = np.broadcast_to(G, (len(patches),))
+        return np.array([G[k] / pa.core.thickness for k, pa in enumerate(patches)])
+    out = np.empty(len(patches), dtype=complex)
+    for k, pa in enumerate(patches):
+        c = pa.core
+        if core is None and c.material is not None:
+            G = complex(c.material.shear_modulus(omega, c.temperature))
+        else:
+            kind = core if core is not None else (c.model or "complex")
+            if kind == "complex":
+                G = c.shear_modulus * (1.0 + 1j * c.loss_factor)
+            elif kind == "kelvin-voigt":
+                if not c.reference_frequency:
+                    raise ProblemError(f"[[patch]] {k + 1} core reference_frequency: a kelvin-voigt core needs it > 0")
+                G = c.shear_modulus * (1.0 + 1j * c.loss_factor * omega / c.reference_frequency)
+            else:
+                raise ValueError(f"core must be 'complex' or 'kelvin-voigt', got {kind!r}")
+        out[k] = G / c.thickness
+    return out
+
+
+def _patched_harmonic(problem, omega, loads_in, point_force, position, core, x, modulus):
+    model = _Patched(problem)
+    loads = _patch_loads(model, *loads_in)
+    point = _point(model, problem, point_force, position)
+    xs = _stations(model, x)
+    g = _patch_core_g(problem, omega, core, modulus)
+    y, yL, gam = model.with_loss(1.0).solve_forced(complex(omega**2), g, loads, xs, point)
+    return _patched_response(y, yL, gam, xs, real=False)
+
+
+def _patched_modes(problem: Problem, count: int, loss: bool) -> ExactModes:
+    model = _Patched(problem)
+    if loss:
+        for k, pa in enumerate(problem.patches):
+            if pa.core.frequency_dependent:
+                raise ProblemError(
+                    f"[[patch]] {k + 1} core material: a frequency-dependent core is not supported by the exact"
+                    " natural frequencies of patch problems yet (harmonic_response takes it; loss=False uses"
+                    " the nominal storage modulus)"
+                )
+    if loss and model.lossy:
+        lam0 = _real_roots(model, count + 1)
+        lam = _continue_in_eta(model, lam0, 1.0)
+        lam = lam[np.argsort(lam.real)][:count]
+    else:
+        lam = _real_roots(model, count).astype(complex)
+    return ExactModes(
+        eigenvalues=lam,
+        frequencies_hz=np.sqrt(lam.real) / (2.0 * math.pi),
+        loss_factors=lam.imag / lam.real,
+    )
+
+
+def _patched_sensitivity(problem: Problem, patch):
+    model = _Patched(problem)
+    if model.supports != "clamped-free":
+        raise ValueError("tip_strain_sensitivity is defined for clamped-free beams only")
+    n = len(problem.patches)
+    if patch is not None and (isinstance(patch, bool) or not isinstance(patch, (int, np.integer)) or not 0 <= patch < n):
+        raise ValueError(f"patch: must be an index 0..{n - 1}, got {patch!r}")
+    ks = range(n) if patch is None else [int(patch)]
+    c = np.array([static_response(problem, strain=np.eye(n)[k], x=[model.L]).tip_deflection for k in ks])
+    return c if patch is None else float(c[0])

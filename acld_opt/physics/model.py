@@ -28,21 +28,25 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import casadi as ca
 import numpy as np
 
 from ..problem.schema import Problem, ProblemError, load_position, sensor_position
+from . import piecewise
 from .basis import RitzBasis, gauss_points, ritz_basis
 from .eigen import complex_modes
 from .piezo import moment_constant
 
 PARAMETERS = (
     "E1", "h1", "rho1", "G2", "eta", "h2", "rho2", "E3", "h3", "rho3",
-    "L", "b", "Mt", "Jt", "omega_ref", "eta3", "Ef", "hf", "rhof", "etaf",
+    "L", "b", "Mt", "Jt", "omega_ref", "eta3", "Ef", "hf", "rhof", "etaf", "E2_ratio",
 )  # fmt: skip
 # eta3: the base's structural loss factor (E3 (1 + i eta3)); Ef, hf, rhof, etaf: a free damping layer
-# ([free_layer], Oberst; zeros without one).
+# ([free_layer], Oberst; zeros without one); E2_ratio: E2/G2 = 2 (1 + nu) of a core with a Young's
+# modulus (0: the shear-only Baz core; its extension and bending are in the graph only when the
+# layout's core_stiffness is set).
 INPUTS = ("strain", "tip_force", "line_load", "tip_moment")
 DERIVED_INPUTS = ("point_force", "voltage")  # built from the raw columns or the basis (input_matrix)
 ENERGIES = ("T", "U1", "U2", "U3", "W1", "W2", "W_moment", "R")
@@ -58,7 +62,7 @@ def parameter_values(problem: Problem) -> dict[str, float]:
         "L": beam.length, "b": beam.width, "Mt": beam.tip_mass, "Jt": beam.tip_rotary_inertia,
         "E1": 0.0, "h1": 0.0, "rho1": 0.0, "G2": 0.0, "eta": 0.0, "h2": 0.0, "rho2": 0.0,
         "omega_ref": math.inf, "eta3": p.base.loss_factor,
-        "Ef": 0.0, "hf": 0.0, "rhof": 0.0, "etaf": 0.0,
+        "Ef": 0.0, "hf": 0.0, "rhof": 0.0, "etaf": 0.0, "E2_ratio": 0.0,
     }  # fmt: skip
     if p.free_layer is not None:
         fl = p.free_layer
@@ -70,6 +74,7 @@ def parameter_values(problem: Problem) -> dict[str, float]:
             G2=core.shear_modulus, eta=core.loss_factor, h2=core.thickness, rho2=core.density,
             # Infinite (C = 0) until given: only time-domain models need it, and state_space refuses without.
             omega_ref=core.reference_frequency if core.reference_frequency is not None else math.inf,
+            E2_ratio=core.young_ratio,
         )  # fmt: skip
     return values
 
@@ -96,6 +101,8 @@ class Layout:
     constraints: tuple[tuple[str, tuple[str, ...]], ...]
     n: int
     axial_inertia: bool
+    core_stiffness: bool = False  # the core's own extension and bending (a core with a Young's modulus)
+    free_under_core: bool = False  # a [free_layer] on the base's other face of a treated beam
 
     @property
     def fields(self) -> tuple[str, ...]:
@@ -120,6 +127,7 @@ class _Symbolic:
         self.u = ca.MX.sym("u", len(INPUTS))
         self.p = ca.MX.sym("p", len(PARAMETERS))
         P = dict(zip(PARAMETERS, ca.vertsplit(self.p)))
+        self.parameter_names, self.raw_inputs = PARAMETERS, INPUTS
         xg, wg = gauss_points(max(b.degree for b in self.bases.values()) + 2)
         energies = self._energies(P, xg, wg)
         self.energy_function = ca.Function(
@@ -151,6 +159,10 @@ class _Symbolic:
     def pvec(params: dict[str, float]) -> list[float]:
         return [params[k] for k in PARAMETERS]
 
+    def evaluate(self, params: dict[str, float]) -> dict[str, np.ndarray]:
+        """The matrices at parameter values ``params``."""
+        return {k: np.array(v) for k, v in zip(self.matrix_names, self.matrix_function(self.pvec(params)))}
+
     # -- fields at the quadrature points -----------------------------------------
     def _field(self, name: str, xi, L, derivative: int = 0, rate: bool = False):
         """d^k(field)/dx^k at ``xi`` as CasADi expressions (of q, or of qd if rate)."""
@@ -162,7 +174,7 @@ class _Symbolic:
     def _energies(self, P, xg, wg):
         L, b = P["L"], P["b"]
         wq = ca.DM(wg) * L  # quadrature weights in x
-        integral = lambda f: ca.dot(wq, f)  # noqa: E731
+        integral = lambda f: ca.dot(wq, f)
         has_core = "s" in self.layout.fields
         has_free = "u3" in self.layout.fields and not has_core  # a free damping layer on a bare beam
         eps, F, p_line, M_tip = ca.vertsplit(self.u)
@@ -211,6 +223,20 @@ class _Symbolic:
         E["W2"] = b * K1 * eps * integral(u1_x)
         # Kelvin-Voigt equivalent of the core at omega_ref: tau_visc = G2 eta/omega_ref gamma_t.
         E["R"] = 0.5 * b * P["G2"] * P["eta"] / P["omega_ref"] * P["h2"] * integral(gamma_t**2)
+        if self.layout.free_under_core:
+            # A free layer on the base's other face (z < 0; perfect bond): strain u3_x + (h3 + hf)/2 w_xx.
+            uf_x = u3_x + (P["h3"] + P["hf"]) / 2 * w_xx
+            U_extf = 0.5 * b * P["Ef"] * P["hf"] * integral(uf_x**2)
+            U_bendf = 0.5 * b * P["Ef"] * P["hf"] ** 3 / 12 * integral(w_xx**2)
+            E["U1"] += U_extf
+            E["U2"] += U_bendf
+            E["T"] += 0.5 * b * P["rhof"] * P["hf"] * integral(w_t**2)
+            E["U_free"] = U_extf + U_bendf
+        if self.layout.core_stiffness:
+            # E2 = E2_ratio G2 takes the same factor G*(omega)/G2 (constant nu), so it joins U3 (K_shear) and R.
+            per_g2 = self._core_axial_energy(P, xg, L, integral, False)
+            E["U3"] += 0.5 * b * P["G2"] * per_g2
+            E["R"] += 0.5 * b * P["G2"] * P["eta"] / P["omega_ref"] * self._core_axial_energy(P, xg, L, integral, True)
         if self.layout.axial_inertia:
             u1_t = self._field("s", xg, L, rate=True) + self._field("u3", xg, L, rate=True) - h * w_xt
             u3_t = self._field("u3", xg, L, rate=True)
@@ -218,10 +244,42 @@ class _Symbolic:
         return E
 
 
+    def _core_axial_energy(self, P, xg, L, integral, rate: bool):
+        """(2 / (b G2)) x the core's extension and bending energy (docs/model.md): its axial
+        displacement is linear through its thickness, from u3 - h3/2 w_x at the base to u1 + h1/2 w_x
+        at the layer, so its strain at height z above its mid-plane is u2_x + z k2 with
+        u2_x = u3_x + s_x/2 - (h2 + h3)/2 w_xx and k2 = s_x/h2 - w_xx (of the rates with ``rate``)."""
+        h2, h3 = P["h2"], P["h3"]
+        w_xx = self._field("w", xg, L, 2, rate=rate)
+        u3_x, s_x = self._field("u3", xg, L, 1, rate=rate), self._field("s", xg, L, 1, rate=rate)
+        u2_x = u3_x + 0.5 * s_x - 0.5 * (h2 + h3) * w_xx
+        k2 = s_x / h2 - w_xx
+        return P["E2_ratio"] * (h2 * integral(u2_x**2) + h2**3 / 12 * integral(k2**2))
+
+
+class _PiecewiseSymbolic(piecewise.PiecewiseSymbolic):
+    """The piecewise graph (:mod:`acld_opt.physics.piecewise`) with the full-length model's matrix names:
+    B (columns :data:`INPUTS`, ``strain`` driving every patch), B_patch (one strain column per patch)."""
+
+    def __init__(self, layout):
+        super().__init__(layout, ENERGIES)
+
+    def evaluate(self, params: dict[str, float]) -> dict[str, np.ndarray]:
+        raw = {k: np.array(v) for k, v in zip(self.matrix_names, self.matrix_function(self.pvec(params)))}
+        return _split_patch_inputs(raw)
+
+
+def _split_patch_inputs(raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    out = {k: v for k, v in raw.items() if k != "B_all"}
+    out["B"], out["B_patch"] = raw["B_all"][:, : len(INPUTS)], raw["B_all"][:, len(INPUTS) :]
+    out["K_free"] = np.zeros_like(raw["K_base"])
+    return out
+
+
 @functools.lru_cache(maxsize=16)
-def _symbolic(layout: Layout) -> _Symbolic:
+def _symbolic(layout) -> _Symbolic:
     # The graph depends only on the layout; every problem with it shares one build.
-    return _Symbolic(layout)
+    return _PiecewiseSymbolic(layout) if isinstance(layout, piecewise.PiecewiseLayout) else _Symbolic(layout)
 
 
 #: Most Ritz functions per field BeamModel.build accepts. The stiffness of the degree-n Legendre
@@ -255,16 +313,27 @@ class BeamModel:
     params: dict[str, float]
     matrices: dict[str, np.ndarray] = field(repr=False)
     coordinate_indices: np.ndarray = field(repr=False, default=None)  # positions in the build's q
+    # A patch model's coordinates are the graph's q scaled by this (per build q, None: unscaled): the
+    # Jacobi scaling 1/sqrt(K_ii) at the build's values. Short segments have stiffnesses decades above
+    # the long ones' and the dense eigen solve would lose the low modes to round-off without it.
+    coordinate_scale: np.ndarray | None = field(repr=False, default=None)
 
     def __post_init__(self):
-        if self.coordinate_indices is None:
+        if self.coordinate_indices is None and self.piecewise:
+            self.coordinate_indices = self.layout.kept(self.n_modes)
+        elif self.coordinate_indices is None:
             self.coordinate_indices = np.concatenate(
                 [np.arange(sl.start, sl.stop) for sl in self.layout.slices(self.n_modes).values()]
             )
 
+    @property
+    def piecewise(self) -> bool:
+        """True for a model of ``[[patch]]`` treatments (:mod:`acld_opt.physics.piecewise`)."""
+        return isinstance(self.layout, piecewise.PiecewiseLayout)
+
     # -- construction -----------------------------------------------------------
     @classmethod
-    def build(cls, problem: Problem, n_modes: int | None = None) -> "BeamModel":
+    def build(cls, problem: Problem, n_modes: int | None = None) -> BeamModel:
         """Evaluate the symbolic matrices for ``problem`` with ``n_modes`` functions per
         field (None: the problem's value, else the converged default)."""
         n = n_modes or problem.discretisation.n_modes
@@ -275,35 +344,57 @@ class BeamModel:
         if n > N_MODES_LIMIT:  # round-off in the high-degree Legendre functions (see N_MODES_LIMIT)
             raise ProblemError(f"n_modes: at most {N_MODES_LIMIT} Ritz functions per field, got {n}"
                                " (beyond that round-off, not truncation, limits the accuracy)")
-        layout = Layout(tuple(field_constraints(problem).items()), n, problem.discretisation.axial_inertia)
+        if problem.patches:
+            for k, pa in enumerate(problem.patches, start=1):
+                if pa.core.young_ratio:  # as schema.validate: piecewise.PiecewiseSymbolic is shear-only
+                    raise ProblemError(f"[[patch]] {k} core poisson_ratio: a core with a Young's modulus is"
+                                       " modelled for a full-length [core] only")  # fmt: skip
+            if n < 2:
+                raise ProblemError(f"n_modes: a [[patch]] model needs at least 2 functions per field and segment, got {n}")
+            layout, params = piecewise.piecewise_layout(problem, n), piecewise.parameter_values(problem)
+            mats = _symbolic(layout).evaluate(params)
+            K = mats["K_ext"] + mats["K_bend"] + mats["K_shear"]
+            d = np.abs(np.diag(K))
+            scale = 1.0 / np.sqrt(np.where(d > 0, d, 1.0))
+            return cls(problem, n, layout, params, _scaled(mats, scale), None, scale)
+        core_stiffness = bool(problem.has_treatment and problem.core.young_ratio)
+        layout = Layout(tuple(field_constraints(problem).items()), n, problem.discretisation.axial_inertia,
+                        core_stiffness, bool(problem.has_treatment and problem.free_layer is not None))
         params = parameter_values(problem)
-        sym = _symbolic(layout)
-        mats = {k: np.array(v) for k, v in zip(sym.matrix_names, sym.matrix_function(sym.pvec(params)))}
-        return cls(problem, n, layout, params, mats)
+        return cls(problem, n, layout, params, _symbolic(layout).evaluate(params))
 
-    def with_parameters(self, **values: float) -> "BeamModel":
+    def with_parameters(self, **values: float) -> BeamModel:
         """The same discretisation re-evaluated at other parameter values
         (names in :data:`PARAMETERS`, SI), e.g. ``model.with_parameters(G2=1e6)``."""
-        unknown = set(values) - set(PARAMETERS)
-        if unknown:
-            raise ValueError(f"parameters: unknown {sorted(unknown)} (choose from {PARAMETERS})")
-        params = {**self.params, **{k: float(v) for k, v in values.items()}}
         sym = self.symbolic
-        full = {k: np.array(v) for k, v in zip(sym.matrix_names, sym.matrix_function(sym.pvec(params)))}
+        unknown = set(values) - set(sym.parameter_names)
+        if unknown:
+            raise ValueError(f"parameters: unknown {sorted(unknown)} (choose from {sym.parameter_names})")
+        params = {**self.params, **{k: float(v) for k, v in values.items()}}
+        if not self.piecewise and params.get("E2_ratio") and not self.layout.core_stiffness:
+            raise ValueError("E2_ratio: this model's core is shear-only (give the problem's [core] a poisson_ratio"
+                             " or a Young's modulus material to build the core's extension and bending)")
+        if self.piecewise:
+            piecewise.check_segments(sym, params)
         idx = self.coordinate_indices
-        mats = {k: (v[np.ix_(idx, idx)] if k != "B" else v[idx, :]) for k, v in full.items()}
-        return BeamModel(self.problem, self.n_modes, self.layout, params, mats, idx)
+        mats = {k: _rows(k, v, idx) for k, v in _scaled(sym.evaluate(params), self.coordinate_scale).items()}
+        return BeamModel(self.problem, self.n_modes, self.layout, params, mats, idx, self.coordinate_scale)
 
-    def truncated(self, n: int) -> "BeamModel":
+    def truncated(self, n: int) -> BeamModel:
         """The same model with the first ``n`` Ritz functions per field (nested basis)."""
         if n > self.layout.n:
             raise ValueError(f"n_modes: {n} exceeds the {self.layout.n} functions this model was built with")
-        full = self.layout.slices()
-        local = _compact_slices(self.fields, self.n_modes)
-        keep = np.concatenate([np.arange(local[f].start, local[f].start + n) for f in self.fields])
-        mats = {k: (v[np.ix_(keep, keep)] if k != "B" else v[keep, :]) for k, v in self.matrices.items()}
-        idx = np.concatenate([np.arange(full[f].start, full[f].start + n) for f in self.fields])
-        return BeamModel(self.problem, n, self.layout, self.params, mats, idx)
+        if self.piecewise:
+            idx = self.layout.kept(n)
+            where = {int(c): i for i, c in enumerate(self.coordinate_indices)}
+            keep = np.array([where[int(c)] for c in idx], dtype=int)
+        else:
+            full = self.layout.slices()
+            local = _compact_slices(self.fields, self.n_modes)
+            keep = np.concatenate([np.arange(local[f].start, local[f].start + n) for f in self.fields])
+            idx = np.concatenate([np.arange(full[f].start, full[f].start + n) for f in self.fields])
+        mats = {k: _rows(k, v, keep) for k, v in self.matrices.items()}
+        return BeamModel(self.problem, n, self.layout, self.params, mats, idx, self.coordinate_scale)
 
     @property
     def symbolic(self) -> _Symbolic:
@@ -315,11 +406,28 @@ class BeamModel:
 
     @property
     def n_coordinates(self) -> int:
-        return self.n_modes * len(self.fields)
+        return len(self.coordinate_indices)
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        """The symbolic parameters of this model (:data:`PARAMETERS`, or the per-patch set of
+        :func:`acld_opt.physics.piecewise.parameter_names`)."""
+        return self.symbolic.parameter_names
 
     def field_slice(self, name: str) -> slice:
-        """Coordinates of one field in q."""
+        """Coordinates of one field in q (full-length models; a patch model's fields interleave nodes)."""
+        if self.piecewise:
+            raise ValueError("field_slice: a [[patch]] model's fields are not contiguous in q; use field_mask")
         return _compact_slices(self.fields, self.n_modes)[name]
+
+    def field_mask(self, name: str) -> np.ndarray:
+        """True at the coordinates of field ``name`` (w, u3, s or s1..sN)."""
+        if not self.piecewise:
+            mask = np.zeros(self.n_coordinates, dtype=bool)
+            mask[self.field_slice(name)] = True
+            return mask
+        coords = self.layout.coordinates
+        return np.array([self.layout.field_of(coords[i]) == name for i in self.coordinate_indices])
 
     # -- physics helpers ---------------------------------------------------------
     @property
@@ -331,9 +439,34 @@ class BeamModel:
     def complex_stiffness(self, loss_factor: float | None = None) -> np.ndarray:
         """K* with the core's complex modulus G2 (1 + i eta) (``loss_factor``: another eta), the
         base's E3 (1 + i eta3) and a free layer's Ef (1 + i etaf)."""
-        eta = self.params["eta"] if loss_factor is None else loss_factor
-        K = self.stiffness + 1j * eta * self.matrices["K_shear"]
+        if self.piecewise:
+            K = self.stiffness + 0j
+            for k in range(1, self.layout.n_patches + 1):
+                eta = self.params[f"eta_{k}"] if loss_factor is None else loss_factor
+                K = K + 1j * eta * self.matrices[f"K_shear_{k}"]
+        else:
+            eta = self.params["eta"] if loss_factor is None else loss_factor
+            K = self.stiffness + 1j * eta * self.matrices["K_shear"]
         return K + self.layer_loss_stiffness() if self.has_layer_loss else K
+
+    def varying_modulus(self) -> VaryingModulus:
+        """The frequency-dependent part of the stiffness for the nonlinear eigenproblem: the core's
+        material (K(G) = K0 + (G/G2 - 1) K_shear), else a material free layer's (K(E) = K0 +
+        (E/Ef - 1) K_free, its nominal loss left out of K0 since E*(omega) carries it)."""
+        p, m, K = self.problem, self.matrices, self.stiffness
+        fl = p.free_layer
+        if fl is not None and fl.material is not None:
+            eta3 = self.params.get("eta3", 0.0)
+            K0 = K + 1j * eta3 * m["K_base"] if eta3 else K
+            Ef = self.params["Ef"]
+            return VaryingModulus(_LayerLaw(fl), None, K, m["K_free"], Ef, K0, complex(Ef * (1.0 + 1j * self.params["etaf"])))
+        core = p.core
+        if core is None or core.material is None:
+            raise ValueError("nonlinear_modes: the problem's core (or free layer) has no material (use modal_analysis)")
+        K0 = K + self.layer_loss_stiffness() if self.has_layer_loss else K
+        G2 = self.params["G2"]
+        return VaryingModulus(core.material, core.temperature, K, m["K_shear"], G2, K0,
+                              complex(G2 * (1.0 + 1j * self.params["eta"])))  # fmt: skip
 
     @property
     def has_layer_loss(self) -> bool:
@@ -347,6 +480,8 @@ class BeamModel:
 
     @property
     def h(self) -> float:
+        if self.piecewise:
+            raise ValueError("h: a [[patch]] model has one lever arm per patch (h2_k + h1_k/2 + h3/2)")
         p = self.params
         return p["h2"] + p["h1"] / 2 + p["h3"] / 2
 
@@ -356,13 +491,20 @@ class BeamModel:
         for name in inputs:
             if name == "point_force":
                 cols.append(self.field_rows("w", self.load_position)[0])
+            elif name == "voltage" and self.piecewise:
+                cols.append(sum(self.input_matrix((f"voltage_{k}",))[:, 0] for k in range(1, self.layout.n_patches + 1)))
             elif name == "voltage":
                 strain_per_volt, moment_per_volt = self.voltage_gains()
                 cols.append(self.matrices["B"][:, 0] * strain_per_volt + self.matrices["B"][:, 3] * moment_per_volt)
             elif name in INPUTS:
                 cols.append(self.matrices["B"][:, INPUTS.index(name)])
+            elif name in self.patch_inputs:
+                kind, k = name.rsplit("_", 1)
+                col = self.matrices["B_patch"][:, int(k) - 1]
+                cols.append(col * (self.patch_voltage_gain(int(k)) if kind == "voltage" else 1.0))
             else:
-                raise ValueError(f"inputs: unknown input {name!r} (choose from {INPUTS + DERIVED_INPUTS})")
+                raise ValueError(f"inputs: unknown input {name!r} (choose from"
+                                 f" {INPUTS + DERIVED_INPUTS + self.patch_inputs})")  # fmt: skip
         return np.column_stack(cols) if cols else np.zeros((self.n_coordinates, 0))
 
     @property
@@ -380,6 +522,19 @@ class BeamModel:
         # A default position (tip or midspan) follows the length when L is a varied parameter.
         return x if given else x / self.problem.beam.length * self.params["L"]
 
+    @property
+    def patch_inputs(self) -> tuple[str, ...]:
+        """Per-patch inputs of a [[patch]] model: ``strain_k`` and ``voltage_k`` (k from 1)."""
+        n = self.layout.n_patches if self.piecewise else 0
+        return tuple(f"{kind}_{k}" for kind in ("strain", "voltage") for k in range(1, n + 1))
+
+    def patch_voltage_gain(self, k: int) -> float:
+        """Strain per volt of patch ``k`` (from 1): d31 / h1."""
+        cl = self.problem.patches[k - 1].constraining_layer
+        if cl.d31 is None:
+            raise ProblemError(f"voltage_{k}: [[patch]] {k} constraining_layer gives no d31")
+        return cl.d31 / cl.thickness
+
     def voltage_gains(self) -> tuple[float, float]:
         """(strain per volt, tip moment per volt) of the problem's actuator."""
         p = self.problem
@@ -396,6 +551,9 @@ class BeamModel:
         x = np.atleast_1d(np.asarray(x, dtype=float))
         if np.any(x < -1e-12 * L) or np.any(x > L * (1 + 1e-12)):
             raise ValueError(f"x: positions must lie in [0, L] = [0, {L:g}] m")
+        if self.piecewise:
+            rows = piecewise.field_rows(self.symbolic, self.params, name, x, derivative) * self.coordinate_scale
+            return rows[:, self.coordinate_indices]
         rows = np.zeros((x.size, self.n_coordinates))
         if name == "u1":
             return (self.field_rows("s", x, derivative) + self.field_rows("u3", x, derivative)
@@ -414,27 +572,66 @@ class BeamModel:
         full_qd = np.zeros_like(full_q)
         full_q[self.coordinate_indices] = q
         full_qd[self.coordinate_indices] = qd
-        uu = np.zeros(len(INPUTS)) if u is None else np.asarray(u, dtype=float)
+        if self.coordinate_scale is not None:
+            full_q, full_qd = full_q * self.coordinate_scale, full_qd * self.coordinate_scale
+        uu = np.zeros(len(self.symbolic.raw_inputs)) if u is None else np.asarray(u, dtype=float)
         out = self.symbolic.energy_function(full_q, full_qd, uu, self.symbolic.pvec(self.params))
         return {k: float(v) for k, v in zip(ENERGIES, out)}
 
     def matrix_sensitivities(self, parameter: str) -> dict[str, np.ndarray]:
         """d(matrix)/d(parameter) by automatic differentiation, for each matrix."""
-        if parameter not in PARAMETERS:
-            raise ValueError(f"parameter: {parameter!r} is not one of {PARAMETERS}")
         sym = self.symbolic
+        if parameter not in sym.parameter_names:
+            raise ValueError(f"parameter: {parameter!r} is not one of {sym.parameter_names}")
         jacs = sym.matrix_jacobian(sym.pvec(self.params))
-        j = PARAMETERS.index(parameter)
+        j = sym.parameter_names.index(parameter)
         nfull = sym.q.shape[0]
         idx = self.coordinate_indices
-        out = {}
+        raw = {}
         for name, jac in zip(sym.matrix_names, jacs):
             col = np.array(jac[:, j]).ravel()
-            if name == "B":
-                out[name] = col.reshape(len(INPUTS), nfull).T[idx, :]
-            else:
-                out[name] = col.reshape(nfull, nfull).T[np.ix_(idx, idx)]
-        return out
+            raw[name] = col.reshape(-1, nfull).T  # CasADi's vec is column-major
+        if self.piecewise:
+            raw = _scaled(_split_patch_inputs(raw), self.coordinate_scale)
+        return {k: _rows(k, v, idx) for k, v in raw.items()}
+
+
+class VaryingModulus(NamedTuple):
+    """What :func:`acld_opt.analysis.modal.nonlinear_modes` iterates on: K(X) = K0 + (X/X_ref - 1) K_var
+    with X = law.shear_modulus(omega, temperature) at each mode's frequency (X the core's G or a free
+    layer's E [Pa]); K the storage stiffness, ``nominal`` the modulus the model was built at."""
+
+    law: object
+    temperature: float | None
+    K: np.ndarray
+    K_var: np.ndarray
+    reference: float
+    K0: np.ndarray
+    nominal: complex
+
+
+class _LayerLaw:
+    """A free layer's E*(omega) behind the interface of a core material (``shear_modulus``)."""
+
+    def __init__(self, layer):
+        self.layer = layer
+
+    def shear_modulus(self, omega, temperature=None) -> np.ndarray:
+        """E*(omega) [Pa] of the layer (at its own temperature; the argument is the interface's)."""
+        return self.layer.modulus(omega)
+
+
+def _scaled(mats: dict[str, np.ndarray], scale: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The matrices in coordinates q = diag(scale) q_graph."""
+    if scale is None:
+        return mats
+    return {k: (v * scale[:, None] if k in ("B", "B_patch") else v * scale[:, None] * scale[None, :])
+            for k, v in mats.items()}  # fmt: skip
+
+
+def _rows(name: str, matrix: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """A matrix restricted to the coordinates ``keep`` (rows only for the input matrices)."""
+    return matrix[keep, :] if name in ("B", "B_patch") else matrix[np.ix_(keep, keep)]
 
 
 def _compact_slices(fields: tuple[str, ...], n: int) -> dict[str, slice]:

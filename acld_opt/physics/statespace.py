@@ -83,23 +83,52 @@ class StateSpaceModel:
             "u1_tip": ("u1", 0, False), "u1_tip_rate": ("u1", 0, True),
             "sensor_displacement": ("w", 0, False), "sensor_velocity": ("w", 0, True),
         }  # fmt: skip
+        sensors = {se.name: se for se in m.problem.sensors}
+        if name in sensors:  # a [[sensor]]: w, w_t, w_x or w_xt at its position
+            se = sensors[name]
+            der, rate = {"displacement": (0, False), "velocity": (0, True), "slope": (1, False),
+                         "slope_rate": (1, True)}[se.quantity]  # fmt: skip
+            return "w", der, rate, se.position
         if name not in spec:
-            raise ValueError(f"output: unknown {name!r} (choose from {OUTPUTS + ('w', 'w_t')})")
+            raise ValueError(f"output: unknown {name!r} (choose from {OUTPUTS + ('w', 'w_t') + tuple(sensors)})")
         fieldname, der, rate = spec[name]
+        if fieldname == "u1" and m.piecewise:
+            raise ValueError(f"output {name!r}: a [[patch]] beam has one constraining layer per patch")
         if fieldname == "u1" and "s" not in m.fields:
             raise ValueError(f"output {name!r}: this beam has no constraining layer")
         return fieldname, der, rate, (m.sensor_position if name.startswith("sensor_") else L)
 
     def output_rows(self, name: str, x_position: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """(row of q, row of q') giving a named output, or w / w_t at ``x_position`` [m]."""
+        if name.startswith("elongation"):
+            return self._elongation_rows(name)
         fieldname, der, rate, x = self._output_spec(name, x_position)
         r = self.model.field_rows(fieldname, x, der)[0]
         zero = np.zeros_like(r)
         return (zero, r) if rate else (r, zero)
 
+    def _elongation_rows(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """``elongation_k`` = u1(end_k) - u1(start_k), patch k's constraining layer's elongation [m], and
+        ``elongation_rate_k`` its rate: the outputs collocated with ``strain_k`` (whose generalised
+        force is b E1 h1 times the elongation's row), so u = -K y with K > 0 only removes energy."""
+        m = self.model
+        base, _, k = name.rpartition("_")
+        if base not in ("elongation", "elongation_rate") or not k.isdigit() or not m.piecewise \
+                or not 1 <= int(k) <= m.layout.n_patches:  # fmt: skip
+            raise ValueError(f"output {name!r}: elongation_k / elongation_rate_k name a patch k of a [[patch]] beam")
+        nodes = m.symbolic.node_positions(m.params)
+        j = m.layout.segments.index(int(k) - 1)
+        rows = m.field_rows(f"u1_{k}", [nodes[j + 1], nodes[j]])
+        r = rows[0] - rows[1]
+        zero = np.zeros_like(r)
+        return (zero, r) if base == "elongation_rate" else (r, zero)
+
     def output_is_zero(self, name: str, x_position: float | None = None) -> bool:
         """Is the output identically zero (its row zero to round-off against the same
         field and derivative elsewhere on the beam)? E.g. w(L) of a pinned-pinned beam."""
+        if name.startswith("elongation"):
+            r = np.concatenate(self._elongation_rows(name))
+            return bool(np.abs(r).max() == 0.0)
         fieldname, der, _, x = self._output_spec(name, x_position)
         m = self.model
         row = m.field_rows(fieldname, x, der)[0]
@@ -117,9 +146,13 @@ class StateSpaceModel:
         grid = np.linspace(0.0, L, 41)
         w_scale = np.abs(m.field_rows("w", grid)).max()
         slope_scale = np.abs(m.field_rows("w", grid, 1)).max()
-        if name in ("strain", "voltage"):
+        if name in ("strain", "voltage") or name.startswith(("strain_", "voltage_")):
             scale = b * m.params["E3"] * m.params["h3"] * max(w_scale, m.params["h3"] * slope_scale)
-            if name == "voltage":
+            if name.startswith("voltage_"):
+                scale = scale * abs(m.patch_voltage_gain(int(name.split("_")[1])))
+            elif name == "voltage" and m.piecewise:
+                scale = scale * max(abs(m.patch_voltage_gain(k)) for k in range(1, m.layout.n_patches + 1))
+            elif name == "voltage":
                 per_strain, per_moment = m.voltage_gains()
                 scale = scale * abs(per_strain) + abs(per_moment) * slope_scale
         elif name == "tip_moment":
@@ -199,20 +232,32 @@ class StateSpaceModel:
         return out
 
     def _input_to_model(self) -> np.ndarray:
-        """Map from this model's inputs to the model's raw inputs (strain, tip_force, line_load, tip_moment);
-        ``point_force`` maps to none (its work is added by :meth:`energies`)."""
-        from .model import INPUTS
-
-        T = np.zeros((len(INPUTS), len(self.inputs)))
+        """Map from this model's inputs to the model's raw inputs (strain, tip_force, line_load, tip_moment,
+        then a patch model's strain_k); ``point_force`` maps to none (its work is added by :meth:`energies`)."""
+        m = self.model
+        raw = m.symbolic.raw_inputs
+        T = np.zeros((len(raw), len(self.inputs)))
         for j, name in enumerate(self.inputs):
-            if name == "voltage":
-                s, mo = self.model.voltage_gains()
+            if name == "voltage" and m.piecewise:
+                for k in range(1, m.layout.n_patches + 1):
+                    T[raw.index(f"strain_{k}"), j] = m.patch_voltage_gain(k)
+            elif name == "voltage":
+                s, mo = m.voltage_gains()
                 T[0, j], T[3, j] = s, mo
+            elif name.startswith("voltage_"):
+                T[raw.index("strain_" + name.split("_")[1]), j] = m.patch_voltage_gain(int(name.split("_")[1]))
             elif name == "point_force":
                 continue
             else:
-                T[INPUTS.index(name), j] = 1.0
+                T[raw.index(name), j] = 1.0
         return T
+
+
+def _cores(model: BeamModel) -> list[tuple[str, str]]:
+    """(problem-file name, parameter suffix) of every core of the model."""
+    if model.piecewise:
+        return [(f"[[patch]] {k} core", f"_{k}") for k in range(1, model.layout.n_patches + 1)]
+    return [("[core]", "")] if model.problem.has_treatment else []
 
 
 def _split(mask_rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -242,18 +287,20 @@ def state_space(
     if reference_frequency is not None:
         if not reference_frequency > 0:
             raise ValueError(f"reference_frequency: must be > 0 rad/s, got {reference_frequency!r}")
-        model = model.with_parameters(omega_ref=reference_frequency)
+        names = [f"omega_ref_{k}" for k in range(1, model.layout.n_patches + 1)] if model.piecewise else ["omega_ref"]
+        model = model.with_parameters(**{n: reference_frequency for n in names})
     if model.has_layer_loss:
         raise ProblemError(
             "[base] loss_factor / [free_layer] loss_factor: a constant (hysteretic) loss factor has no causal"
             " time-domain form, so the state space (stability, design, simulate) needs them 0; the modes and the"
             " frequency response take them"
         )
-    if model.problem.has_treatment and model.params["eta"] > 0 and not np.isfinite(model.params["omega_ref"]):
-        raise ProblemError(
-            "[core] reference_frequency: required for a time-domain (Kelvin-Voigt) core, which equals the"
-            " complex modulus only there; set it in the problem file (rad/s, e.g. near the first mode)"
-        )
+    for tag, suffix in _cores(model):
+        if model.params["eta" + suffix] > 0 and not np.isfinite(model.params["omega_ref" + suffix]):
+            raise ProblemError(
+                f"{tag} reference_frequency: required for a time-domain (Kelvin-Voigt) core, which equals the"
+                " complex modulus only there; set it in the problem file (rad/s, e.g. near the first mode)"
+            )
     M, C, K = model.matrices["M"], model.matrices["C"], model.stiffness
     Bq = model.input_matrix(inputs)
     n, nu = M.shape[0], Bq.shape[1]
@@ -264,7 +311,7 @@ def state_space(
     ic, id_ = iz[loc_c], iz[loc_d]
     if np.any(C[np.ix_(id_, np.r_[im, ic])] != 0.0):
         raise ArithmeticError("state_space: damping couples to condensed coordinates (C not structured as expected)")
-    blk = lambda X, r, c: X[np.ix_(r, c)]  # noqa: E731
+    blk = lambda X, r, c: X[np.ix_(r, c)]
     na, nc = im.size, ic.size
     # Statics of d:  d = Dm a + Dc c + Du u.
     Kdd = blk(K, id_, id_)

@@ -21,6 +21,7 @@ from .schema import (
     EXCITATION_KINDS,
     LAYER_ROOTS,
     LAYER_TIPS,
+    SENSOR_QUANTITIES,
     SUPPORTS,
     Actuator,
     Beam,
@@ -30,8 +31,10 @@ from .schema import (
     Excitation,
     FreeLayer,
     Layer,
+    Patch,
     Problem,
     ProblemError,
+    Sensor,
     _check_sign,
     nominal_core,
     validate,
@@ -51,6 +54,8 @@ _REQUIRED = {
     "actuator": (),
     "excitation": ("kind", "amplitude", "frequency"),
     "discretisation": (),
+    "patch": ("start", "end"),
+    "sensor": ("quantity", "position"),
 }
 _CHOICES = {
     "SUPPORTS": SUPPORTS,
@@ -59,6 +64,7 @@ _CHOICES = {
     "LAYER_TIPS": LAYER_TIPS,
     "ACTUATOR_KINDS": ACTUATOR_KINDS,
     "EXCITATION_KINDS": EXCITATION_KINDS,
+    "SENSOR_QUANTITIES": SENSOR_QUANTITIES,
 }
 _SECTION_CLASSES = {
     "beam": Beam,
@@ -196,25 +202,26 @@ def _finite(where: str, number: float, value: Any) -> float:
 
 
 def _read_section(sec: str, raw: dict[str, Any], excitation_kind: str | None,
-                  required: tuple[str, ...] | None = None) -> dict[str, Any]:
+                  required: tuple[str, ...] | None = None, label: str | None = None) -> dict[str, Any]:
     schema = _SCHEMA[sec]
+    label = label or f"[{sec}]"
     required = _REQUIRED[sec] if required is None else required
     if not isinstance(raw, dict):
-        raise ProblemError(f"[{sec}]: must be a table of keys, got {_short(raw)}")
+        raise ProblemError(f"{label}: must be a table of keys, got {_short(raw)}")
     # unknown keys first: a misspelt key is also a missing one, and the spelling is the news
     for key in raw:
-        if key not in schema and not (sec == "core" and key in _CORE_MATERIAL_KEYS):
+        if key not in schema and not (sec in _MATERIAL_SECTIONS and key in _CORE_MATERIAL_KEYS):
             missing = [k for k in required if k not in raw]
-            hint = _nearest(key, missing) or _nearest(key, list(schema) + (list(_CORE_MATERIAL_KEYS) if sec == "core" else []))
-            raise ProblemError(f"[{sec}] {_name(key)}: unknown key{hint}")
+            hint = _nearest(key, missing) or _nearest(key, list(schema) + (list(_CORE_MATERIAL_KEYS) if sec in _MATERIAL_SECTIONS else []))
+            raise ProblemError(f"{label} {_name(key)}: unknown key{hint}")
     for key in required:
         if key not in raw:
-            raise ProblemError(f"[{sec}] {key}: missing (required)")
+            raise ProblemError(f"{label} {key}: missing (required)")
     out: dict[str, Any] = {}
     for key, value in raw.items():
-        if sec == "core" and key in _CORE_MATERIAL_KEYS:
+        if sec in _MATERIAL_SECTIONS and key in _CORE_MATERIAL_KEYS:
             continue  # read by _read_core_material
-        where = f"[{sec}] {key}"
+        where = f"{label} {key}"
         dim, kind = schema[key]
         if kind == "text":
             if not isinstance(value, str):
@@ -245,6 +252,8 @@ def _read_section(sec: str, raw: dict[str, Any], excitation_kind: str | None,
 
 #: [core] keys of a frequency-dependent core (acld_opt.problem.materials; docs/materials.md).
 _CORE_MATERIAL_KEYS = ("material", "modulus", "temperature")
+#: Sections that take them ([free_layer]: its Young's modulus E*(omega)), and the keys a material replaces.
+_MATERIAL_SECTIONS = {"core": ("shear_modulus", "loss_factor"), "free_layer": ("youngs_modulus", "loss_factor")}
 
 
 def _core_required(raw: Any) -> tuple[str, ...] | None:
@@ -255,31 +264,33 @@ def _core_required(raw: Any) -> tuple[str, ...] | None:
     return ("thickness",)
 
 
-def _read_core_material(raw: dict[str, Any], core: dict[str, Any], base_dir) -> None:
-    """Fill ``core`` (the read [core] keys) with material, temperature and, for now, placeholders
-    for the nominal shear_modulus / loss_factor (set by _nominal_core once the beam is known)."""
+def _read_core_material(raw: dict[str, Any], core: dict[str, Any], base_dir, sec: str = "core") -> None:
+    """Fill ``core`` (the read [core] keys, or [free_layer]'s with ``sec``) with material, temperature
+    and, for now, placeholders for the nominal modulus / loss_factor (set by _nominal_core once the
+    beam is known)."""
     if "material" not in raw and "modulus" not in raw:
         if "temperature" in raw:
-            raise ProblemError("[core] temperature: needs a material with a shift law ([core] material or [core.modulus])")
+            raise ProblemError(f"[{sec}] temperature: needs a material with a shift law ([{sec}] material or [{sec}.modulus])")
         return
     if "material" in raw and "modulus" in raw:
-        raise ProblemError("[core] material: give a material (by name or file) or [core.modulus], not both")
-    for key in ("shear_modulus", "loss_factor"):
+        raise ProblemError(f"[{sec}] material: give a material (by name or file) or [{sec}.modulus], not both")
+    modulus, loss = _MATERIAL_SECTIONS[sec]
+    for key in (modulus, loss):
         if key in core:
-            raise ProblemError(f"[core] {key}: not with a material (its modulus comes from the material;"
-                               " leave shear_modulus and loss_factor out)")  # fmt: skip
+            raise ProblemError(f"[{sec}] {key}: not with a material (its modulus comes from the material;"
+                               f" leave {modulus} and {loss} out)")  # fmt: skip
     if "material" in raw:
         mat = load_material(raw["material"], base_dir)
     else:
-        mat = read_modulus(raw["modulus"], where="[core.modulus]", name="[core.modulus]")
+        mat = read_modulus(raw["modulus"], where=f"[{sec}.modulus]", name=f"[{sec}.modulus]")
     if "density" not in core:
         if mat.density is None:
-            raise ProblemError("[core] density: missing (required: the material gives none)")
+            raise ProblemError(f"[{sec}] density: missing (required: the material gives none)")
         core["density"] = mat.density
     core["material"] = mat
     if "temperature" in raw:
-        core["temperature"] = temperature_of("[core] temperature", raw["temperature"])
-    core["shear_modulus"], core["loss_factor"] = 1.0, 0.0  # placeholders, see _nominal_core
+        core["temperature"] = temperature_of(f"[{sec}] temperature", raw["temperature"])
+    core[modulus], core[loss] = 1.0, 0.0  # placeholders, see _nominal_core
 
 
 def _nominal_core(problem: Problem) -> Problem:
@@ -287,8 +298,48 @@ def _nominal_core(problem: Problem) -> Problem:
     return nominal_core(problem)
 
 
+#: Sections given as arrays of tables ([[patch]], [[sensor]]).
+_LISTS = ("patch", "sensor")
+
+
+def _entries(sec: str, raw: Any) -> list:
+    if not isinstance(raw, list) or not raw:
+        raise ProblemError(f"[[{sec}]]: must be one or more [[{sec}]] tables, got {_short(raw)}")
+    return raw
+
+
+def _read_patch(k: int, raw: Any, exc_kind, base_dir) -> Patch:
+    """One [[patch]]: start and end, and its [patch.core] / [patch.constraining_layer] tables
+    (every key of [core] and [constraining_layer], the material forms included)."""
+    tag = f"[[patch]] {k + 1}"
+    if not isinstance(raw, dict):
+        raise ProblemError(f"{tag}: must be a table of keys, got {_short(raw)}")
+    layers = {}
+    for sec in ("core", "constraining_layer"):
+        if sec not in raw:
+            raise ProblemError(f"{tag} {sec}: missing ([patch.{sec}] is required)")
+        sub = raw[sec]
+        vals = _read_section(sec, sub, exc_kind, _core_required(sub) if sec == "core" else None,
+                             label=f"{tag} {sec}")  # fmt: skip
+        if sec == "core":
+            try:
+                _read_core_material(sub, vals, base_dir)
+            except ProblemError as exc:
+                raise ProblemError(str(exc).replace("[core]", f"{tag} core", 1)) from None
+        layers[sec] = _SECTION_CLASSES[sec](**vals)
+    own = _read_section("patch", {key: v for key, v in raw.items() if key not in layers}, exc_kind, label=tag)
+    return Patch(own["start"], own["end"], layers["core"], layers["constraining_layer"])
+
+
 def problem_from_dict(data: dict[str, Any], *, source: str = "<dict>", base_dir=None) -> Problem:
     """Build and validate a :class:`Problem` from a parsed TOML mapping."""
+    if isinstance(data, dict) and "robust" in data:  # [robust] (acld_opt.problem.robust): checked against the rest
+        from .robust import check_robust, read_robust
+
+        problem = problem_from_dict({k: v for k, v in data.items() if k != "robust"}, source=source, base_dir=base_dir)
+        robust = read_robust(data["robust"], base_dir, load=load_problem, temperature=temperature_of)
+        check_robust(problem, robust)
+        return problem.replace(robust=robust)
     if not isinstance(data, dict):
         raise ProblemError(f"{source}: a problem is a table of sections, got {type(data).__name__}")
     for sec in data:
@@ -298,12 +349,20 @@ def problem_from_dict(data: dict[str, Any], *, source: str = "<dict>", base_dir=
         if sec not in data:
             raise ProblemError(f"[{sec}]: missing section (required)")
     exc_kind = data.get("excitation", {}).get("kind") if isinstance(data.get("excitation"), dict) else None
-    sections = {sec: _read_section(sec, raw, exc_kind, _core_required(raw) if sec == "core" else None)
-                for sec, raw in data.items()}  # fmt: skip
-    if "core" in sections:
-        _read_core_material(data["core"], sections["core"], base_dir)
+    listed = {sec: data[sec] for sec in _LISTS if sec in data}
+    sections = {sec: _read_section(sec, raw, exc_kind, _core_required(raw) if sec in _MATERIAL_SECTIONS else None)
+                for sec, raw in data.items() if sec not in _LISTS}  # fmt: skip
+    for sec in _MATERIAL_SECTIONS:
+        if sec in sections:
+            _read_core_material(data[sec], sections[sec], base_dir, sec)
     meta = sections.pop("problem")
     objects = {sec: _SECTION_CLASSES[sec](**vals) for sec, vals in sections.items()}
+    if "patch" in listed:
+        objects["patches"] = tuple(_read_patch(k, raw, exc_kind, base_dir)
+                                   for k, raw in enumerate(_entries("patch", listed["patch"])))  # fmt: skip
+    if "sensor" in listed:
+        objects["sensors"] = tuple(Sensor(**_read_section("sensor", raw, exc_kind, label=f"[[sensor]] {k + 1}"))
+                                   for k, raw in enumerate(_entries("sensor", listed["sensor"])))  # fmt: skip
     problem = Problem(name=meta["name"], description=meta.get("description", ""), **objects)
     problem = _nominal_core(problem)
     validate(problem)

@@ -5,6 +5,7 @@ rules that span keys.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -26,6 +27,7 @@ LAYER_END_DEFAULTS = {
     "clamped-clamped": ("clamped", "free"),
 }
 EXCITATION_KINDS = ("tip-force", "point-force", "distributed")
+SENSOR_QUANTITIES = ("displacement", "velocity", "slope", "slope_rate")
 
 
 class ProblemError(ValueError):
@@ -78,14 +80,38 @@ class FreeLayer:
     """A free (unconstrained) viscoelastic damping layer bonded to the base beam (Oberst).
 
     Perfect bond, no constraining layer: the layer's axial strain is u3_x - (h3 + hf)/2 w_xx, and it
-    works in extension and bending with the complex modulus Ef (1 + i etaf). For a beam without a
-    core (and without an ``[actuator]``).
+    works in extension and bending with the complex modulus Ef (1 + i etaf). Not with an
+    ``[actuator]``; under a core and constraining layer it lies on the base's other face (strain
+    u3_x + (h3 + hf)/2 w_xx) and takes a constant modulus.
     """
 
     thickness: float  # hf [m]
     youngs_modulus: float  # Ef, storage [Pa]
     density: float  # rhof [kg/m^3]
     loss_factor: float = 0.0  # etaf [-]
+    # A frequency-dependent modulus ([free_layer] material or [free_layer.modulus], as [core] has them):
+    # E*(omega) replaces Ef (1 + i etaf) in the modes and the frequency response, and youngs_modulus /
+    # loss_factor above are its nominal E*(omega_nom) (omega_nom: schema.first_bending_frequency).
+    material: Any = None
+    temperature: float | None = None  # T [K], with the material's shift law
+    poisson_ratio: float | None = None  # nu, E = 2 (1 + nu) G of a shear-quantity material
+
+    @property
+    def frequency_dependent(self) -> bool:
+        """True when the layer has a frequency-dependent material (not a constant Ef (1 + i etaf))."""
+        return self.material is not None and bool(getattr(self.material, "frequency_dependent", False))
+
+    def modulus(self, omega):
+        """E*(omega) [Pa] (complex ndarray): the material's Young's modulus, else Ef (1 + i etaf)."""
+        import numpy as np
+
+        mat = self.material
+        if mat is None:
+            return np.full(np.shape(omega), self.youngs_modulus * (1.0 + 1j * self.loss_factor), dtype=complex)
+        w = np.asarray(omega, dtype=float) * mat.shift_factor(self.temperature)
+        if mat.quantity == "young":
+            return np.asarray(mat.law.modulus(w, mat.name), dtype=complex)
+        return 2.0 * (1.0 + self.poisson_ratio) * np.asarray(mat.law.modulus(w, mat.name), dtype=complex)
 
 
 @dataclass(frozen=True)
@@ -109,6 +135,20 @@ class Core:
     # frequency if given, else materials.first_bending_frequency), which the time-domain models use.
     material: Any = None
     temperature: float | None = None  # T [K], with the material's shift law
+    # nu of a constant-G2 core: E2 = 2 (1 + nu) G2 adds the core's own extension and bending (a
+    # material with quantity = "young" gives its own nu); None: the shear-only Baz core.
+    poisson_ratio: float | None = None
+
+    @property
+    def young_ratio(self) -> float:
+        """E2/G2 = 2 (1 + nu) of a core with a Young's modulus (its ``poisson_ratio``, or a
+        ``quantity = "young"`` material's), 0 for a shear-only core."""
+        mat = self.material
+        if self.poisson_ratio is not None:
+            return 2.0 * (1.0 + self.poisson_ratio)
+        if mat is not None and getattr(mat, "quantity", "shear") == "young":
+            return 2.0 * (1.0 + mat.poisson_ratio)
+        return 0.0
 
     @property
     def frequency_dependent(self) -> bool:
@@ -175,6 +215,20 @@ class Excitation:
     position: float | None = None
 
 
+def _patch_ends(beam: Beam, patch):
+    """A patch's layer ends left unset: ``"clamped"`` at the root when it starts at a clamped wall
+    (as the full-length treatment), else ``"free"``; the tip ``"free"``."""
+    if not isinstance(patch, Patch) or not isinstance(patch.constraining_layer, ConstrainingLayer):
+        return patch
+    cl = patch.constraining_layer
+    if cl.root is not None and cl.tip is not None:
+        return patch
+    at_wall = patch.start == 0 and getattr(beam, "supports", "") in ("clamped-free", "clamped-clamped")
+    root = cl.root if cl.root is not None else ("clamped" if at_wall else "free")
+    cl = dataclasses.replace(cl, root=root, tip=cl.tip if cl.tip is not None else "free")
+    return dataclasses.replace(patch, constraining_layer=cl)
+
+
 def _default_position(beam: Beam) -> float:
     """The tip on a clamped-free beam; midspan where x = L is a support."""
     return beam.length if beam.supports == "clamped-free" else 0.5 * beam.length
@@ -195,6 +249,43 @@ def sensor_position(problem: Problem) -> float:
     if problem.beam.sensor_position is not None:
         return float(problem.beam.sensor_position)
     return _default_position(problem.beam)
+
+
+@dataclass(frozen=True)
+class Patch:
+    """One ACLD patch ``[[patch]]``: a core and a constraining layer over [start, end] of the beam.
+
+    Attributes
+    ----------
+    start, end : float
+        x [m] of the patch ends, measured from the root (x = 0).
+    core : Core
+    constraining_layer : ConstrainingLayer
+        Its ``root`` (the end nearer x = 0) is ``"free"`` (no axial stress) or ``"clamped"`` (only at a
+        wall: start = 0 on a clamped root; the default there, as Baz's full treatment); its ``tip``
+        ``"free"`` or ``"tied"`` (only at end = L, to the tip body or the wall). Each patch is its own
+        control input (strain, or voltage with d31).
+    """
+
+    start: float
+    end: float
+    core: Core
+    constraining_layer: ConstrainingLayer
+
+    @property
+    def length(self) -> float:
+        return self.end - self.start
+
+
+@dataclass(frozen=True)
+class Sensor:
+    """A point sensor ``[[sensor]]``: ``quantity`` (w, w_t, w_x or w_xt: ``displacement``,
+    ``velocity``, ``slope``, ``slope_rate``) at ``position`` x [m]; ``name`` its output's name
+    (default ``sensor<k>``, k counted from 1)."""
+
+    quantity: str
+    position: float
+    name: str = ""
 
 
 @dataclass(frozen=True)
@@ -221,6 +312,9 @@ class Problem:
     discretisation: Discretisation = field(default_factory=Discretisation)
     description: str = ""
     free_layer: FreeLayer | None = None  # last: the fields before it may be given by position
+    patches: tuple[Patch, ...] = ()  # [[patch]]: partial treatments (then core and constraining_layer are None)
+    sensors: tuple[Sensor, ...] = ()  # [[sensor]]
+    robust: Any = None  # [robust]: acld_opt.problem.robust.Robust, the plant set of a robust design
 
     def __post_init__(self) -> None:
         # Layer ends left unset follow the supports (a frozen dataclass: set through object).
@@ -231,16 +325,49 @@ class Problem:
             cl = dataclasses.replace(cl, root=cl.root if cl.root is not None else root,
                                      tip=cl.tip if cl.tip is not None else tip)
             object.__setattr__(self, "constraining_layer", cl)
+        if isinstance(self.patches, (list, tuple)):
+            object.__setattr__(self, "patches", tuple(_patch_ends(self.beam, pa) for pa in self.patches))
+        if isinstance(self.sensors, (list, tuple)):
+            object.__setattr__(self, "sensors", tuple(
+                dataclasses.replace(se, name=se.name or f"sensor{k + 1}") if isinstance(se, Sensor) else se
+                for k, se in enumerate(self.sensors)))  # fmt: skip
+
+    def _replace_patches(self, changes: dict[str, Any]) -> tuple:
+        """``patch.<k>.start``, ``patch.<k>.core.thickness``, ... (k from 1) applied to the patches."""
+        patches = list(self.patches)
+        for key, value in changes.items():
+            parts = key.split(".")
+            if len(parts) < 3 or not parts[1].isdigit() or not 1 <= int(parts[1]) <= len(patches):
+                raise ProblemError(f"{key}: name a patch as patch.<k>.<key>, k from 1 to {len(patches)}"
+                                   " (e.g. patch.1.start, patch.2.core.thickness)")  # fmt: skip
+            k, rest = int(parts[1]) - 1, parts[2:]
+            pa = patches[k]
+            try:
+                if len(rest) == 1:
+                    patches[k] = dataclasses.replace(pa, **{rest[0]: value})
+                elif len(rest) == 2 and rest[0] in ("core", "constraining_layer"):
+                    layer = dataclasses.replace(getattr(pa, rest[0]), **{rest[1]: value})
+                    patches[k] = dataclasses.replace(pa, **{rest[0]: layer})
+                else:
+                    raise TypeError(f"no key {'.'.join(rest)!r}")
+            except TypeError as exc:
+                raise ProblemError(f"{key}: {exc}") from None
+        return tuple(patches)
 
     @property
     def has_treatment(self) -> bool:
-        return self.core is not None
+        """A core and constraining layer somewhere: the full-length one or ``[[patch]]`` entries."""
+        return self.core is not None or bool(self.patches)
 
-    def replace(self, **changes: Any) -> "Problem":
+    def replace(self, **changes: Any) -> Problem:
         """Copy with changes; dotted keys reach into sections,
         e.g. ``p.replace(**{"core.shear_modulus": 1e6})``. Validated."""
         sections: dict[str, dict[str, Any]] = {}
         top: dict[str, Any] = {}
+        patched = {k: v for k, v in changes.items() if k.startswith("patch.")}
+        if patched:
+            top["patches"] = self._replace_patches(patched)
+            changes = {k: v for k, v in changes.items() if k not in patched}
         for key, value in changes.items():
             if "." in key:
                 sec, name = key.split(".", 1)
@@ -260,7 +387,9 @@ class Problem:
         except TypeError as exc:
             raise ProblemError(f"[problem]: {exc}") from None
         core_given = {"shear_modulus", "loss_factor"} & set(sections.get("core", {}))
-        if new.core is not None and new.core.material is not None and not core_given:
+        layer_given = {"youngs_modulus", "loss_factor"} & set(sections.get("free_layer", {}))
+        if (new.core is not None and new.core.material is not None and not core_given) or (
+                new.free_layer is not None and new.free_layer.material is not None and not layer_given):
             # A material core's nominal G*(omega_nom) follows its temperature (and the geometry
             # that sets omega_nom): re-derived as the reader does.
             new = nominal_core(new)
@@ -291,6 +420,9 @@ _SCHEMA: dict[str, dict[str, tuple[str | None, str]]] = {
         "youngs_modulus": ("[pressure]", "positive"),
         "density": ("[density]", "nonnegative"),
         "loss_factor": ("", "nonnegative"),
+        # a material layer's temperature and a shear-modulus material's nu (E = 2 (1 + nu) G)
+        "temperature": ("[temperature]", "temperature"),
+        "poisson_ratio": ("", "poisson"),
     },
     "core": {
         "thickness": ("[length]", "positive"),
@@ -301,6 +433,8 @@ _SCHEMA: dict[str, dict[str, tuple[str | None, str]]] = {
         "reference_frequency": ("angular", "positive"),
         # a material core's temperature (read by the reader with the material; a study may vary it)
         "temperature": ("[temperature]", "temperature"),
+        # a constant-G2 core's nu: E2 = 2 (1 + nu) G2 adds its extension and bending (docs/model.md)
+        "poisson_ratio": ("", "poisson"),
     },
     "constraining_layer": {
         "thickness": ("[length]", "positive"),
@@ -328,6 +462,10 @@ _SCHEMA: dict[str, dict[str, tuple[str | None, str]]] = {
         "position": ("[length]", "nonnegative"),
     },
     "discretisation": {"n_modes": (None, "int"), "axial_inertia": (None, "bool")},
+    # [[patch]]: start and end; its [patch.core] and [patch.constraining_layer] use the keys above
+    "patch": {"start": ("[length]", "nonnegative"), "end": ("[length]", "positive")},
+    "sensor": {"quantity": (None, "choice:SENSOR_QUANTITIES"), "position": ("[length]", "nonnegative"),
+               "name": (None, "text")},
 }
 
 # Valid ranges [SI] of the numbers: key -> (low, high, unit, reason). Both ends are inclusive;
@@ -452,6 +590,8 @@ def _load_wavenumber(p: Problem) -> float:
 
 
 def _check_sign(where: str, number: float, kind: str) -> None:
+    if kind == "poisson" and not -1.0 < number <= 0.5:
+        raise ProblemError(f"{where}: must lie in (-1, 0.5] (an isotropic solid), got {number:g}")
     if kind == "positive" and not number > 0:
         raise ProblemError(f"{where}: must be > 0, got {number:g}")
     if kind == "nonnegative" and not number >= 0:
@@ -492,6 +632,14 @@ def first_bending_frequency(problem) -> float:
 def nominal_core(problem: Problem) -> Problem:
     """A material core's shear_modulus and loss_factor: G*(omega_nom) at the reference frequency,
     else at the first bending frequency of the layers without core shear (unchanged otherwise)."""
+    if problem.patches:
+        patches = tuple(
+            dataclasses.replace(pa, core=nominal_core(patch_problem(problem, k)).core)
+            if isinstance(pa, Patch) and isinstance(pa.core, Core) else pa
+            for k, pa in enumerate(problem.patches)
+        )  # fmt: skip
+        problem = dataclasses.replace(problem, patches=patches)
+    problem = _nominal_free_layer(problem)
     core = problem.core
     if core is None or core.material is None:
         return problem
@@ -500,6 +648,34 @@ def nominal_core(problem: Problem) -> Problem:
     g = complex(core.material.shear_modulus(omega, core.temperature))
     core = dataclasses.replace(core, shear_modulus=g.real, loss_factor=g.imag / g.real)
     return dataclasses.replace(problem, core=core)
+
+
+def _nominal_free_layer(problem: Problem) -> Problem:
+    """A material free layer's youngs_modulus and loss_factor: E*(omega_nom) at the first bending
+    frequency of the layers (:func:`first_bending_frequency`)."""
+    fl = problem.free_layer
+    if fl is None or fl.material is None:
+        return problem
+    _validate_free_layer(fl)
+    E = complex(fl.modulus(first_bending_frequency(problem)))
+    return dataclasses.replace(problem, free_layer=dataclasses.replace(fl, youngs_modulus=E.real,
+                                                                       loss_factor=E.imag / E.real))
+
+
+def _validate_free_layer(fl: FreeLayer) -> None:
+    """A material free layer's rules: as a core material's, and nu only for a shear-modulus material."""
+    try:
+        _validate_material(fl)
+    except ProblemError as exc:
+        raise ProblemError(str(exc).replace("[core]", "[free_layer]")) from None
+    mat = fl.material
+    young = mat is not None and getattr(mat, "quantity", "shear") == "young"
+    if mat is not None and not young and fl.poisson_ratio is None:
+        raise ProblemError(f"[free_layer] poisson_ratio: required with material {mat.name!r}, which gives a shear"
+                           " modulus (the layer works in extension: E = 2 (1 + nu) G)")  # fmt: skip
+    if fl.poisson_ratio is not None and (mat is None or young):
+        why = f"material {mat.name!r} gives a Young's modulus" if young else "the layer gives youngs_modulus"
+        raise ProblemError(f"[free_layer] poisson_ratio: only with a shear-modulus material ({why})")
 
 
 def _validate_material(core: Core) -> None:
@@ -524,33 +700,171 @@ def _validate_material(core: Core) -> None:
                            f" {mat.shift.reference_temperature:g} K")  # fmt: skip
 
 
+def _validate_fields(label: str, sec: str, obj, cls) -> None:
+    """Type, sign and range of every number of one section object (``label``: how the message names it)."""
+    if obj is None:
+        return
+    if not isinstance(obj, cls):
+        raise ProblemError(f"{label}: must be a {cls.__name__}, got {type(obj).__name__}")
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        dim, rule = _SCHEMA[sec].get(f.name, (None, ""))
+        where = f"{label} {f.name}"
+        if rule.startswith("choice:"):
+            options = globals()[rule.split(":", 1)[1]]
+            if v not in options:
+                raise ProblemError(f"{where}: must be one of {', '.join(map(repr, options))}, got {v!r:.60}")
+            continue
+        if dim is None or (v is None and f.default is None):  # None: an optional number left out
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ProblemError(f"{where}: must be a number, got {v!r:.60}")
+        if not math.isfinite(v):
+            raise ProblemError(f"{where}: must be finite, got {v!r}")
+        if rule in ("positive", "nonnegative", "poisson"):
+            _check_sign(where, float(v), rule)
+        _check_range(sec, f.name, float(v), rule)
+
+
+def patch_problem(p: Problem, k: int) -> Problem:
+    """The full-length problem with patch ``k``'s core and constraining layer (for the per-layer rules
+    and the layer-end defaults; its length is the beam's)."""
+    pa = p.patches[k]
+    return dataclasses.replace(p, core=pa.core, constraining_layer=pa.constraining_layer, patches=(), sensors=())
+
+
+#: Shortest patch, gap between patches or between a patch and a beam end, as a fraction of L: a
+#: segment far shorter than its neighbours makes the discretised stiffness span too many decades for
+#: the dense eigen solve (at L/1e4 the low modes already lose about 1e-4 to round-off).
+MIN_SEGMENT = 1e-3
+
+
+def _validate_patches(p: Problem) -> float:
+    """The [[patch]] rules; returns the largest total thickness over the patches."""
+    if not isinstance(p.patches, tuple):
+        raise ProblemError(f"[[patch]]: must be a sequence of Patch, got {type(p.patches).__name__}")
+    if p.core is not None or p.constraining_layer is not None:
+        raise ProblemError("[[patch]]: give [core] + [constraining_layer] (one treatment over the whole beam)"
+                           " or [[patch]] entries, not both")  # fmt: skip
+    for sec in ("actuator", "free_layer"):
+        if getattr(p, sec) is not None:
+            raise ProblemError(f"[{sec}]: not with [[patch]] treatments")
+    if p.discretisation.axial_inertia:
+        raise ProblemError("[discretisation] axial_inertia: not modelled with [[patch]] treatments (set it false)")
+    b, L, h_max = p.beam, p.beam.length, 0.0
+    for k, pa in enumerate(p.patches):
+        tag = f"[[patch]] {k + 1}"
+        if not isinstance(pa, Patch):
+            raise ProblemError(f"{tag}: must be a Patch, got {type(pa).__name__}")
+        _validate_fields(tag, "patch", pa, Patch)
+        _validate_fields(f"{tag} core", "core", pa.core, Core)
+        _validate_fields(f"{tag} constraining_layer", "constraining_layer", pa.constraining_layer, ConstrainingLayer)
+        if pa.core is None or pa.constraining_layer is None:
+            raise ProblemError(f"{tag}: needs [patch.core] and [patch.constraining_layer]")
+        if pa.core.young_ratio:
+            key = "poisson_ratio" if pa.core.poisson_ratio is not None else "material"
+            raise ProblemError(f"{tag} core {key}: a core with a Young's modulus (its own extension and bending)"
+                               " is modelled for a full-length [core] only, not on [[patch]] treatments")  # fmt: skip
+        if not 0 <= pa.start < pa.end <= L * (1 + 1e-12):
+            what = "end" if pa.start >= 0 and pa.end <= L * (1 + 1e-12) else ("start" if pa.start < 0 else "end")
+            raise ProblemError(f"{tag} {what}: a patch must satisfy 0 <= start < end <= L = {L:g} m,"
+                               f" got start = {pa.start:g} m, end = {pa.end:g} m")  # fmt: skip
+        if pa.length < MIN_SEGMENT * L:
+            raise ProblemError(f"{tag} end: the patch is {pa.length:g} m long, shorter than L/{1 / MIN_SEGMENT:g}"
+                               " (leave it out)")  # fmt: skip
+        cl = pa.constraining_layer
+        wall0 = b.supports in ("clamped-free", "clamped-clamped")
+        if cl.root == "clamped" and not (pa.start == 0 and wall0):
+            raise ProblemError(f"{tag} constraining_layer root: 'clamped' only at a wall (start = 0 on a"
+                               f" clamped root); this patch starts at {pa.start:g} m on a {b.supports} beam")  # fmt: skip
+        if cl.tip == "tied" and not (pa.end >= L * (1 - 1e-12) and b.supports != "pinned-pinned"):
+            raise ProblemError(f"{tag} constraining_layer tip: 'tied' only at end = L (to the tip body or the"
+                               f" wall, not on a pinned-pinned beam); this patch ends at {pa.end:g} m")  # fmt: skip
+        try:
+            _validate_layers(patch_problem(p, k))
+        except ProblemError as exc:
+            msg = str(exc)
+            raise ProblemError(msg.replace("[core]", f"{tag} core", 1).replace("[constraining_layer]",
+                               f"{tag} constraining_layer", 1)) from None  # fmt: skip
+        h_max = max(h_max, p.base.thickness + pa.core.thickness + cl.thickness)
+    spans = sorted((pa.start, pa.end, k) for k, pa in enumerate(p.patches))
+    for (s0, e0, k0), (s1, e1, k1) in itertools.pairwise(spans):
+        if s1 < e0:
+            raise ProblemError(f"[[patch]] {k1 + 1} start: overlaps patch {k0 + 1} ([{s0:g}, {e0:g}] m and"
+                               f" [{s1:g}, {e1:g}] m); patches must not overlap")  # fmt: skip
+        if 0 < s1 - e0 < MIN_SEGMENT * L:
+            raise ProblemError(f"[[patch]] {k1 + 1} start: the gap to patch {k0 + 1} is {s1 - e0:g} m, shorter than"
+                               f" L/{1 / MIN_SEGMENT:g}; let the patches meet or move them apart")  # fmt: skip
+    gaps = [(spans[0][0], spans[0][2], "start"), (L - spans[-1][1], spans[-1][2], "end")]
+    for gap, k, end in gaps:
+        if 0 < gap < MIN_SEGMENT * L:
+            raise ProblemError(f"[[patch]] {k + 1} {end}: {gap:g} m from the beam's end, closer than"
+                               f" L/{1 / MIN_SEGMENT:g}; put it on the end or move it away")  # fmt: skip
+    return h_max
+
+
+def _validate_sensors(p: Problem) -> None:
+    if not isinstance(p.sensors, tuple):
+        raise ProblemError(f"[[sensor]]: must be a sequence of Sensor, got {type(p.sensors).__name__}")
+    names = set()
+    for k, se in enumerate(p.sensors):
+        tag = f"[[sensor]] {k + 1}"
+        _validate_fields(tag, "sensor", se, Sensor)
+        if not 0 <= se.position <= p.beam.length * (1 + 1e-12):
+            raise ProblemError(f"{tag} position: must lie on the beam, in [0, L] = [0, {p.beam.length:g}] m,"
+                               f" got {se.position:g} m")  # fmt: skip
+        if se.name in names:
+            raise ProblemError(f"{tag} name: {se.name!r} is used by another sensor")
+        names.add(se.name)
+
+
+def _validate_layers(p: Problem) -> float:
+    """The rules of a core and constraining layer (the full-length ones, or a patch's through
+    :func:`patch_problem`); returns the total thickness."""
+    b = p.beam
+    _validate_material(p.core)
+    mat = p.core.material
+    if p.core.poisson_ratio is not None and mat is not None and getattr(mat, "quantity", "shear") == "young":
+        raise ProblemError(f"[core] poisson_ratio: not with material {mat.name!r}, which gives a Young's modulus"
+                           f" and its own nu = {mat.poisson_ratio:g}")  # fmt: skip
+    if p.core.model == "kelvin-voigt" and p.core.reference_frequency is None:
+        raise ProblemError("[core] reference_frequency: required when model = 'kelvin-voigt'")
+    cl = p.constraining_layer
+    if b.supports == "pinned-pinned" and (cl.root != "free" or cl.tip != "free"):
+        raise ProblemError(
+            "[constraining_layer] root: a pinned-pinned beam has the layer ends free of axial stress"
+            " (root = 'free', tip = 'free')"
+        )
+    if cl.max_strain is not None and cl.max_voltage is not None:
+        raise ProblemError("[constraining_layer] max_voltage: give max_strain or max_voltage, not both")
+    if cl.max_voltage is not None and cl.d31 is None:
+        raise ProblemError("[constraining_layer] max_voltage: needs d31 to convert voltage to strain")
+    if cl.d31 == 0:
+        raise ProblemError(
+            "[constraining_layer] d31: must be nonzero"
+            + (" with [constraining_layer] max_voltage (a zero d31 turns no voltage into strain)"
+               if cl.max_voltage is not None
+               else " (a zero d31 gives the voltage no effect; omit it for a passive layer)")
+        )
+    h_total = p.base.thickness + p.core.thickness + cl.thickness
+    kappa = shear_parameter(p)
+    limit = MAX_SHEAR_PARAMETER_LOSSY if p.core.loss_factor > 0 else MAX_SHEAR_PARAMETER
+    if not kappa <= limit:
+        lossy = " with loss_factor > 0" if p.core.loss_factor > 0 else ""
+        raise ProblemError(
+            "[core] shear_modulus: the core is too stiff for its thickness and the beam's length: shear parameter"
+            f" L sqrt(|G2 (1 + i eta)|/h2 (1/K1 + 1/K3 + h^2/D)) = {kappa:.3g} > {limit:g}{lossy}, beyond what"
+            " the exact solver resolves (lower [core] shear_modulus, thicken [core] thickness, or bond the layer"
+            " without a core)"
+        )
+    return h_total
+
+
 def validate(p: Problem) -> None:
     """Rules that span keys or apply to problems built in Python."""
     for sec, cls in (("beam", Beam), ("base", Layer), ("free_layer", FreeLayer), ("core", Core),
                      ("constraining_layer", ConstrainingLayer), ("actuator", Actuator), ("excitation", Excitation), ("discretisation", Discretisation)):
-        obj = getattr(p, sec)
-        if obj is None:
-            continue
-        if not isinstance(obj, cls):
-            raise ProblemError(f"[{sec}]: must be a {cls.__name__}, got {type(obj).__name__}")
-        for f in dataclasses.fields(obj):
-            v = getattr(obj, f.name)
-            dim, rule = _SCHEMA[sec].get(f.name, (None, ""))
-            where = f"[{sec}] {f.name}"
-            if rule.startswith("choice:"):
-                options = globals()[rule.split(":", 1)[1]]
-                if v not in options:
-                    raise ProblemError(f"{where}: must be one of {', '.join(map(repr, options))}, got {v!r:.60}")
-                continue
-            if dim is None or (v is None and f.default is None):  # None: an optional number left out
-                continue
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ProblemError(f"{where}: must be a number, got {v!r:.60}")
-            if not math.isfinite(v):
-                raise ProblemError(f"{where}: must be finite, got {v!r}")
-            if rule in ("positive", "nonnegative"):
-                _check_sign(where, float(v), rule)
-            _check_range(sec, f.name, float(v), rule)
+        _validate_fields(f"[{sec}]", sec, getattr(p, sec), cls)
     if not isinstance(p.name, str) or not isinstance(p.description, str):
         raise ProblemError("[problem] name: name and description must be strings")
     b = p.beam
@@ -568,43 +882,16 @@ def validate(p: Problem) -> None:
     if (p.core is None) != (p.constraining_layer is None):
         have, missing = ("core", "constraining_layer") if p.core is not None else ("constraining_layer", "core")
         raise ProblemError(f"[{missing}]: missing section ([{have}] needs it; give both or neither)")
-    if p.core is not None:
-        _validate_material(p.core)
-        if p.core.model == "kelvin-voigt" and p.core.reference_frequency is None:
-            raise ProblemError("[core] reference_frequency: required when model = 'kelvin-voigt'")
-        cl = p.constraining_layer
-        if b.supports == "pinned-pinned" and (cl.root != "free" or cl.tip != "free"):
-            raise ProblemError(
-                "[constraining_layer] root: a pinned-pinned beam has the layer ends free of axial stress"
-                " (root = 'free', tip = 'free')"
-            )
-        if cl.max_strain is not None and cl.max_voltage is not None:
-            raise ProblemError("[constraining_layer] max_voltage: give max_strain or max_voltage, not both")
-        if cl.max_voltage is not None and cl.d31 is None:
-            raise ProblemError("[constraining_layer] max_voltage: needs d31 to convert voltage to strain")
-        if cl.d31 == 0:
-            raise ProblemError(
-                "[constraining_layer] d31: must be nonzero"
-                + (" with [constraining_layer] max_voltage (a zero d31 turns no voltage into strain)"
-                   if cl.max_voltage is not None
-                   else " (a zero d31 gives the voltage no effect; omit it for a passive layer)")
-            )
-        h_total = p.base.thickness + p.core.thickness + cl.thickness
-        kappa = shear_parameter(p)
-        limit = MAX_SHEAR_PARAMETER_LOSSY if p.core.loss_factor > 0 else MAX_SHEAR_PARAMETER
-        if not kappa <= limit:
-            lossy = " with loss_factor > 0" if p.core.loss_factor > 0 else ""
-            raise ProblemError(
-                "[core] shear_modulus: the core is too stiff for its thickness and the beam's length: shear parameter"
-                f" L sqrt(|G2 (1 + i eta)|/h2 (1/K1 + 1/K3 + h^2/D)) = {kappa:.3g} > {limit:g}{lossy}, beyond what"
-                " the exact solver resolves (lower [core] shear_modulus, thicken [core] thickness, or bond the layer"
-                " without a core)"
-            )
-    else:
-        h_total = p.base.thickness
+    h_total = _validate_layers(p) if p.core is not None else p.base.thickness
+    _validate_sensors(p)
+    if p.patches:
+        h_total = max(h_total, _validate_patches(p))
     if p.free_layer is not None:
-        if p.core is not None:
-            raise ProblemError("[free_layer]: a free damping layer is for a beam without a core and constraining layer")
+        _validate_free_layer(p.free_layer)
+        if p.core is not None and p.free_layer.material is not None:
+            # with a core it lies on the base's other face; one frequency-dependent modulus per model
+            raise ProblemError("[free_layer] material: a free layer under a [core] takes a constant youngs_modulus"
+                               " and loss_factor (a material free layer is for a beam without a core)")  # fmt: skip
         if p.actuator is not None:
             raise ProblemError("[free_layer]: not with an [actuator] (the bonded film would sit on the free layer)")
         if p.discretisation.axial_inertia:

@@ -66,7 +66,7 @@ def evaluate_chunk(plan: Study, index: int, cases: list[tuple[int, tuple]]) -> t
     for j, p in enumerate(problems):
         if p is not None:
             layout = Layout(tuple(field_constraints(p).items()), p.discretisation.n_modes or plan.n_modes,
-                            p.discretisation.axial_inertia)  # fmt: skip
+                            p.discretisation.axial_inertia, bool(p.has_treatment and p.core.young_ratio))  # fmt: skip
             groups.setdefault(layout, []).append(j)
     models = [None] * n
     per_case = plan.outputs.critical_gain is not None or plan.outputs.design is not None
