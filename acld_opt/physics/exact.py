@@ -567,7 +567,7 @@ class _Model:
         N1, N3, Mom, Q0, Ql = self.resultants(g)
         if np.iscomplexobj(Ql):
             B0l, BLl = B0l.astype(complex), BLl.astype(complex)
-        if sup == "clamped-free":
+        def clamped_root():  # x = 0 at a wall: w = w' = u3 = 0, and the layer's root condition
             B0[0, _W] = 1.0
             B0[1, _W1] = 1.0
             B0[2, _U3] = 1.0
@@ -576,6 +576,9 @@ class _Model:
             else:
                 B0[3, :] = N1
                 R0[3, _EPS] = K1
+
+        if sup == "clamped-free":
+            clamped_root()
             # shear: Q + lambda Mt/b w = -F/b
             BL[3, :] = Q0
             BLl[3, :] = Ql
@@ -609,14 +612,7 @@ class _Model:
             RL[2, _EPS] = K1
             BL[3, :] = N3
         else:  # clamped-clamped
-            B0[0, _W] = 1.0
-            B0[1, _W1] = 1.0
-            B0[2, _U3] = 1.0
-            if self.root == "clamped":
-                B0[3, _U1] = 1.0
-            else:
-                B0[3, :] = N1
-                R0[3, _EPS] = K1
+            clamped_root()
             BL[0, _W] = 1.0
             BL[1, _W1] = 1.0
             BL[2, _U3] = 1.0
