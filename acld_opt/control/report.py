@@ -852,16 +852,20 @@ def plot_frequencies(plant: DesignPlant, sol: GainSolution, points: int = 600) -
     return np.unique(w)
 
 
-def check_plot_directory(directory) -> None:
-    """Refuse before any work: an existing plot file in ``directory``, or a directory that cannot
-    be created or written (nothing is created here)."""
+def check_plot_directory(directory, pattern: str | None = None) -> None:
+    """Refuse before any work: an existing plot file in ``directory`` (the design's :data:`PLOT_FILES`, or
+    any file matching the glob ``pattern``), or a directory that cannot be created or written (nothing
+    is created here)."""
     import os
     from pathlib import Path
 
     out = Path(directory)
     if out.exists() and not out.is_dir():
         raise FileExistsError(f"--plots: {out} exists and is not a directory")
-    existing = [str(out / n) for n in PLOT_FILES if (out / n).exists()]
+    if pattern is not None:
+        existing = sorted(str(p) for p in out.glob(pattern)) if out.is_dir() else []
+    else:
+        existing = [str(out / n) for n in PLOT_FILES if (out / n).exists()]
     if existing:
         raise FileExistsError(f"--plots: {', '.join(existing)} exist; choose another directory (nothing was overwritten)")
     parent = out

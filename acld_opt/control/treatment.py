@@ -1011,20 +1011,9 @@ def _codesign_checks(result, obj: CodesignObjective, full_p, full_m, cases, say,
 # ---------------------------------------------------------------------------------
 def check_plot_directory(directory) -> None:
     """Refuse before any work: ``directory`` is a file, holds treatment plots already, or cannot be written."""
-    import os
-    from pathlib import Path
+    from .report import check_plot_directory as check
 
-    out = Path(directory)
-    if out.exists() and not out.is_dir():
-        raise FileExistsError(f"--plots: {out} exists and is not a directory")
-    existing = sorted(str(p) for p in out.glob("treatment_*.png")) if out.is_dir() else []
-    if existing:
-        raise FileExistsError(f"--plots: {', '.join(existing)} exist; choose another directory (nothing was overwritten)")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"--plots: cannot write in {parent}")
+    check(directory, "treatment_*.png")
 
 
 def write_plots(result: TreatmentResult, directory) -> list[str]:
