@@ -723,25 +723,7 @@ class _Model:
     def logdet(self, lam, g, S):
         """``(phase, log|det|)`` of the global matrix (phase = +-1 if real)."""
         ab, kl, ku, _, _, _ = self.band(lam, g, S)
-        size = ab.shape[1]
-        abf = np.zeros((2 * kl + ku + 1, size), dtype=ab.dtype)
-        abf[kl:] = ab
-        if np.iscomplexobj(abf):
-            lu, piv, info = _lapack.zgbtrf(abf, kl, ku)
-        else:
-            lu, piv, info = _lapack.dgbtrf(abf, kl, ku)
-        if info < 0:  # pragma: no cover
-            raise RuntimeError(f"gbtrf failed (info={info})")
-        d = lu[kl + ku]
-        parity = -1.0 if (np.count_nonzero(piv != np.arange(size)) % 2) else 1.0
-        if np.any(d == 0):
-            return 0.0, -np.inf
-        ad = np.abs(d)
-        if np.iscomplexobj(d):
-            ph = parity * np.exp(1j * np.sum(np.angle(d)))
-        else:
-            ph = parity * float(np.prod(np.sign(d)))
-        return ph, float(np.sum(np.log(ad)))
+        return _logdet_band(ab, kl, ku)
 
     # -- forced problem ---------------------------------------------------------
     def solve_forced(self, lam, g, loads, x, point=None):
