@@ -89,10 +89,10 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
     laws = [sim.proportional(name, k, u_name) for name, k in sol.gains().items()]
     obj = sol.settings.objective
     settle = 8.0 / sol.decay_rate  # the slowest kept transient down by e^-8
-    # 100 samples a period of the fastest kept mode, but at most 1.5e6 samples (the simulator's limit is
-    # 2e6): on large design models the fastest mode carries little of the objective, and the text
-    # reports the step and the difference it leaves
-    fine = max(2 * np.pi / (100 * _fastest_kept(plant)), 2 * settle / 1.5e6)
+    # 100 samples a period of the fastest kept mode, but at most 3e5 samples (about 20 s; the simulator's
+    # limit is 2e6): on large design models, or slowly decaying loops, the fastest mode carries little
+    # of the objective, and the text reports the step and the difference it leaves
+    fine = max(2 * np.pi / (100 * _fastest_kept(plant)), 2 * settle / 3e5)
     if obj in ("amplitude", "peak", "harmonic", "hinf"):
         if obj == "hinf":
             from .hinf import sweep_peak
