@@ -34,16 +34,9 @@ from acld_opt.physics import exact
 from acld_opt.physics.model import build_model
 from acld_opt.problem import problem_from_dict
 
+from _timing import best_of  # benchmarks/_timing.py, beside this script
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def best_of(fn, repeat=5):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def problem(material: str):
@@ -61,12 +54,12 @@ def main() -> int:
     for name in ("deltane-350", "sdll151-elastomer"):
         p = problem(name)
         model = build_model(p)
-        t_const = best_of(lambda: modal_analysis(model, 5))
-        t_nep = best_of(lambda: nonlinear_modes(model, 5))
+        t_const = best_of(lambda: modal_analysis(model, 5), repeat=5)
+        t_nep = best_of(lambda: nonlinear_modes(model, 5), repeat=5)
         its = nonlinear_modes(model, 5).iterations
         t_exact = best_of(lambda: exact.natural_frequencies(p, 5), repeat=1)
         f = np.linspace(10.0, 3000.0, 400)
-        t_frf = best_of(lambda: frf_response(model, f, reference_points=0))
+        t_frf = best_of(lambda: frf_response(model, f, reference_points=0), repeat=5)
         ratio = t_nep / t_const
         print(f"{name:>18} {t_const * 1e3:>11.2f} {t_nep * 1e3:>9.2f} {ratio:>6.1f} {str(its.tolist()):>14}"
               f" {t_exact:>14.2f} {t_frf * 1e3:>13.1f}")

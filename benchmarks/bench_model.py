@@ -13,7 +13,6 @@ cache): a 10-mode model built and analysed in under 0.5 s, the largest
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from acld_opt import load_problem
@@ -21,16 +20,9 @@ from acld_opt.analysis.modal import modal_analysis
 from acld_opt.physics import exact
 from acld_opt.physics.model import N_MODES_LIMIT, _symbolic, build_model
 
+from _timing import best_of  # benchmarks/_timing.py, beside this script
+
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def best_of(fn, repeat=3):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main(path: str | None = None) -> None:

@@ -24,17 +24,10 @@ from acld_opt.control import treatment as tr
 from acld_opt.physics.eigen import complex_modes
 from acld_opt.physics.model import build_model
 
+from _timing import best_of  # benchmarks/_timing.py, beside this script
+
 ROOT = Path(__file__).resolve().parent.parent
 N_MODES = 10  # the two-patch problem's converged value: the same basis for every model compared
-
-
-def best_of(fn, repeat: int = 3) -> float:
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def three_patches(two):
