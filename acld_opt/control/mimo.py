@@ -774,14 +774,12 @@ def _strain_amplitudes(problem: Problem, plant: MimoPlant, K) -> list[dict]:
     w = problem.excitation.frequency
     x = np.linalg.solve(1j * w * np.eye(plant.n) - plant.closed_loop(K), plant.b_d.astype(complex))
     u = -(K @ plant.C) @ x
+    from .objectives import _layer_limit
+
     rows = []
     for name, amp in zip(plant.inputs, np.abs(u)):
         limit = None
         if name.startswith("strain_"):
-            cl = problem.patches[int(name.split("_")[1]) - 1].constraining_layer
-            if cl.max_strain is not None:
-                limit = cl.max_strain
-            elif cl.max_voltage is not None:
-                limit = abs(cl.d31) * cl.max_voltage / cl.thickness
+            limit = _layer_limit(problem.patches[int(name.split("_")[1]) - 1].constraining_layer)
         rows.append({"input": name, "amplitude": float(amp), "limit": limit})
     return rows
