@@ -64,7 +64,6 @@ def test_lyapunov_h2_derivatives_match_finite_differences():
     ({"law": "u1_rate"}, {}),
     ({"law": "pd", "alpha": 100.0}, {}),
     ({"law": "displacement"}, {"constraining_layer.max_strain": 2e-3}),
-    ({"law": "displacement", "n_modes": 8}, {}),
 ])  # fmt: skip
 def test_reduced_space_agrees_with_the_p_based_nlp(kwargs, problem_change, monkeypatch):
     """The same problem in two formulations: gains only (P by Bartels-Stewart) and gains with the
@@ -92,14 +91,21 @@ def fourteen_modes():
     return plant, settings, optimise_gains(plant, settings)
 
 
-def test_fourteen_mode_design_matches_a_scalar_search(fourteen_modes):
-    """`acld-opt design --design-modes 14` (36 states; the P-based NLP takes over a minute): the optimum
+@pytest.mark.parametrize("n_modes", [8, 14])
+def test_larger_design_models_match_a_scalar_search(n_modes, fourteen_modes):
+    """`acld-opt design --design-modes 8|14` (20 and 36 states; the P-based NLP takes over a minute at
+    14 and, on some builds, stops at its iteration limit at 8, so the reference is not it): the optimum
     against a bounded Brent search on the numpy objective, and certified by the LMI."""
-    plant, settings, sol = fourteen_modes
+    if n_modes == 14:
+        plant, settings, sol = fourteen_modes
+    else:
+        settings = DesignSettings(n_modes=n_modes)
+        plant = design_plant(THESIS, settings)
+        sol = optimise_gains(plant, settings)
     assert sol.success, sol.status
     ref = minimize_scalar(lambda k: objective_value(plant, np.array([k]), settings),
                           bounds=(-200, -1), method="bounded", options={"xatol": 1e-10})  # fmt: skip
-    print(f"14 modes: K {sol.K[0]:.10g} vs Brent {ref.x:.10g}; h2 {sol.objective:.10e} vs {ref.fun:.10e}")
+    print(f"{n_modes} modes: K {sol.K[0]:.10g} vs Brent {ref.x:.10g}; h2 {sol.objective:.10e} vs {ref.fun:.10e}")
     # a flat minimum: K as in test_design.py's 4-mode check (achieved 8e-7, h2 2e-13 above Brent's)
     assert sol.K[0] == pytest.approx(ref.x, rel=4e-6)
     assert sol.objective == pytest.approx(ref.fun, rel=1e-12)

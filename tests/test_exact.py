@@ -350,8 +350,13 @@ def test_tied_tip_reciprocity(root):
         qM = b * K1 * (rM.u1[-1] - rM.u1[0])
         assert abs(re.tip_deflection - qF) < 1e-9 * abs(qF)
         assert abs(re.tip_slope - qM) < 1e-9 * abs(qM)
-        # tied: zero core shear at the tip
-        assert abs(re.gamma[-1]) < 1e-9 * np.max(np.abs(solve(strain=1.0).gamma))
+        # tied: zero core shear at the tip. gamma = (u1 - u3 + h w_x)/h2 is a difference of terms that
+        # can be 1e13 times larger than gamma itself (clamped root: gamma is round-off everywhere), so
+        # its scale is the terms'; achieved 1e-17 .. 6e-17 of it (static and harmonic, clamped and free root).
+        _, _, _, h, _ = sandwich_constants(T1)
+        full = solve(strain=1.0)
+        terms = np.max(np.abs(full.u1) + np.abs(full.u3) + h * np.abs(full.w_x)) / T1["h2"]
+        assert abs(re.gamma[-1]) < 1e-15 * terms
 
 
 def test_tied_tip_energy():

@@ -100,8 +100,11 @@ def test_export_writes_every_format_and_the_check(design_file, tmp_path, capsys)
     result = json.loads(capsys.readouterr().out)
     check = result["sampled_check"]
     assert check["stable"] and check["spectral_radius"] < 1
-    # A static gain is unchanged by the sampling.
-    assert result["controller"]["D"] == [[pytest.approx(31.161931983361036, rel=1e-9)]]
+    # A static gain is unchanged by the sampling: D = -K of the design file (eps = -K y), to round-off.
+    # K itself is an optimiser's answer, known only to its stopping tolerance (README: -31.1619).
+    K = json.loads(design_file.read_text())["gains"]["sensor_displacement"]
+    assert K == pytest.approx(-31.1619, abs=5e-5)
+    assert result["controller"]["D"] == [[pytest.approx(-K, rel=1e-15)]]
     # 100 kHz and one sample of delay: within a few % of the continuous loop on the full model.
     assert abs(check["sampled_vs_continuous_relative"]) < 0.1
     assert check["decay_rate"] == pytest.approx(check["continuous_decay_rate"], rel=0.1)
@@ -109,7 +112,7 @@ def test_export_writes_every_format_and_the_check(design_file, tmp_path, capsys)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     sys_d = mod.controller()
-    assert sys_d.dt == pytest.approx(1e-5) and float(np.asarray(sys_d.D)[0, 0]) == pytest.approx(31.161931983361036)
+    assert sys_d.dt == pytest.approx(1e-5) and float(np.asarray(sys_d.D)[0, 0]) == pytest.approx(-K, rel=1e-15)
     saved = json.loads((out / "controller.json").read_text())
     assert saved["controller"]["dt"] == pytest.approx(1e-5)
     # Refuses to overwrite.
@@ -117,7 +120,7 @@ def test_export_writes_every_format_and_the_check(design_file, tmp_path, capsys)
     if CC is not None:
         dll = _compile(tmp_path, {n: (out / n).read_text() for n in ("acld_controller.c", "acld_controller.h",
                                                                    "acld_ctrl_casadi.c", "acld_ctrl_casadi.h")})  # fmt: skip
-        assert dll.acld_step(None, (ctypes.c_double * 1)(1e-3)) == pytest.approx(31.161931983361036e-3, rel=1e-15)
+        assert dll.acld_step(None, (ctypes.c_double * 1)(1e-3)) == pytest.approx(-K * 1e-3, rel=1e-15)
 
 
 def test_sampled_h2_agrees_with_the_simulator():

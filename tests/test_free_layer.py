@@ -120,13 +120,17 @@ def test_free_layer_against_oberst_and_exact(supports, e, h):
 
 
 def test_free_layer_remainder_is_second_order_in_its_loss():
-    # Galerkin / Oberst - 1 scales as eta2^2: 1.1e-9 at eta2 = 1e-3, 1.1e-3 at eta2 = 1.
+    # Galerkin / Oberst - 1 scales as eta2^2: 1.1e-7 at eta2 = 1e-2, 1.1e-3 at eta2 = 1. Not below
+    # eta2 = 1e-2: at 1e-3 the remainder (1e-9) is within 100x of the loss factor's round-off (a
+    # complex eigenvalue's imaginary part to ~1e-11 relative), and one build gave a ratio of 90.
+    # The eta2^4 term moves the ratios by ~1 % at eta2 = 0.1.
+    etas = (1e-2, 3e-2, 1e-1)
     errs = []
-    for eta2 in (1e-3, 1e-2, 1e-1):
+    for eta2 in etas:
         g = modal_analysis(build_model(_bare(free=(1e-2, 1.0, eta2))), 3)
         errs.append(abs(g.loss_factors[0] / (eta2 * _oberst(1e-2, 1.0)) - 1))
-    assert errs[1] / errs[0] == pytest.approx(100, rel=0.05)
-    assert errs[2] / errs[1] == pytest.approx(100, rel=0.05)
+    for (e0, e1), (r0, r1) in zip(zip(etas, etas[1:]), zip(errs, errs[1:])):
+        assert r1 / r0 == pytest.approx((e1 / e0) ** 2, rel=0.05)
 
 
 def test_free_layer_matrices_split():

@@ -189,8 +189,11 @@ def test_siso_special_case_reproduces_acld_opt_design():
           f" h2 {d.h2:.12e} vs {sol.objective:.12e}")  # fmt: skip
     assert d.K[0, 0] == pytest.approx(-31.1619, abs=5e-5)  # printed to 6 digits
     assert d.h2 == pytest.approx(3.72949e-4, abs=5e-10)
-    # Bars set by IPOPT's stopping tolerance (tol 1e-10), not by this engine; achieved 1.7e-12 and 3e-14.
-    assert rel(d.K[0, 0], sol.K[0]) < 1e-10
+    # Two optimisers on one flat minimum: h2(K (1 + d)) = h2 (1 + 0.358 d^2) (curvature measured by
+    # central differences at d = 1e-2..1e-4) with h2's round-off ~5e-14 relative, so the optimum's
+    # location is known to sqrt(5e-14 / 0.358) = 3.7e-7 on any build; its value to round-off.
+    # Achieved 1.7e-12 .. 2.5e-9 (by build) and 3e-14.
+    assert rel(d.K[0, 0], sol.K[0]) < 1e-6
     assert rel(d.h2, sol.objective) < 1e-12
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import sys
 import time
 from pathlib import Path
@@ -61,15 +62,67 @@ def stored_key_numbers(nb):
     return json.loads(text)
 
 
-def same_numbers(a, b, rel=1e-9):
-    """Equal structure, equal strings and booleans, numbers to ``rel``."""
+# Stored against fresh key numbers: equal to a physical tolerance, not to one library build's last
+# digits. Measured spread between two builds (numpy 2.4 / scipy 1.17 / casadi 3.8 against the build
+# the notebooks were stored with): optimiser answers to 2.4e-9 (IPOPT's gains, on flat minima whose
+# location is known only to sqrt(1e-13) ~ 4e-7), SLSQP's patch geometry to 4e-7 (its ftol), the
+# simulator-based numbers to 3e-8; so 1e-5 by default, below every difference the notebooks discuss.
+DEFAULT_REL = 1e-5
+# Where the default does not apply, by key path (a regular expression over "a.b[0].c"), with why:
+KEY_RULES = {
+    "07_deployable_controllers": [
+        # h2 of loops on the full 14-mode model (cond(A) ~ 2e15, balanced solve): 5.3e-4 between builds
+        (r"^\.sampled\..*objective$", ("rel", 5e-3)),
+    ],
+    "03_adaptive_tuning": [
+        # The 50 rad/s node: IPOPT stops short of the flat optimum on one build and not on another; the
+        # node's value is the checked scalar optimum either way (``gains``, compared at the default).
+        (r"^\.schedule\.(nlp_gains|agrees)\[0\]$", ("any", None)),
+    ],
+}
+# Errors against a reference at round-off (1e-13) change by a factor with the build: the same decade.
+ERROR_KEY = re.compile(r"(error|difference)[^.]*$")
+
+
+def key_rule(stem: str, path: str):
+    for pattern, rule in KEY_RULES.get(stem, ()):
+        if re.search(pattern, path):
+            return rule
+    if ERROR_KEY.search(path):
+        return ("decade", None)
+    return ("rel", DEFAULT_REL)
+
+
+def key_number_mismatches(stem: str, a, b, path: str = "") -> list[str]:
+    """Where stored ``a`` and fresh ``b`` differ beyond their rule: equal structure, equal strings and
+    booleans, numbers by :func:`key_rule`."""
+    kind, tol = key_rule(stem, path)
+    if kind == "any":
+        return []
     if isinstance(a, dict):
-        return isinstance(b, dict) and set(a) == set(b) and all(same_numbers(a[k], b[k], rel) for k in a)
+        if not isinstance(b, dict) or set(a) != set(b):
+            return [f"{path}: keys {sorted(a)} vs {sorted(b) if isinstance(b, dict) else b!r}"]
+        return [m for k in a for m in key_number_mismatches(stem, a[k], b[k], f"{path}.{k}")]
     if isinstance(a, list):
-        return isinstance(b, list) and len(a) == len(b) and all(same_numbers(x, y, rel) for x, y in zip(a, b))
+        if not isinstance(b, list) or len(a) != len(b):
+            return [f"{path}: {a!r} vs {b!r}"]
+        return [m for i, (x, y) in enumerate(zip(a, b)) for m in key_number_mismatches(stem, x, y, f"{path}[{i}]")]
     if isinstance(a, bool) or isinstance(b, bool) or isinstance(a, str) or a is None or b is None:
-        return a == b
-    return math.isclose(a, b, rel_tol=rel, abs_tol=1e-300)
+        return [] if a == b else [f"{path}: {a!r} vs {b!r}"]
+    if kind == "decade":
+        same = max(abs(a), abs(b)) <= 10 * min(abs(a), abs(b)) or max(abs(a), abs(b)) < 1e-14
+    else:
+        same = math.isclose(a, b, rel_tol=tol, abs_tol=1e-300)
+    return [] if same else [f"{path}: stored {a!r}, fresh {b!r} ({kind} {tol})"]
+
+
+def test_key_number_rules_can_fail():
+    """The comparison sees a changed number, a flipped verdict and a changed decade of an error."""
+    stored = {"K": -31.1619, "ok": True, "x_error": 1e-13, "sampled": {"h2_objective": 1.0}}
+    assert key_number_mismatches("07_deployable_controllers", stored, stored) == []
+    for change in ({"K": -31.1629}, {"ok": False}, {"x_error": 2e-12}, {"sampled": {"h2_objective": 1.01}}):
+        assert key_number_mismatches("07_deployable_controllers", stored, {**stored, **change}), change
+    assert key_number_mismatches("07_deployable_controllers", stored, {**stored, "sampled": {"h2_objective": 1.001}}) == []
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -83,10 +136,8 @@ def test_notebook_executes_and_the_stored_one_is_current(path, runs):
         "stored notebook not executed: run python notebooks/execute.py"
     )
     assert not [o for c in stored.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"]
-    # Tuner and optimiser results are deterministic; 1e-9 leaves room for BLAS round-off only.
-    assert same_numbers(stored_key_numbers(stored), key, rel=1e-9), (
-        "stored outputs are stale: run python notebooks/execute.py"
-    )
+    stale = key_number_mismatches(path.stem, stored_key_numbers(stored), key)
+    assert not stale, f"stored outputs are stale (run python notebooks/execute.py): {'; '.join(stale[:5])}"
 
 
 def test_no_shared_paths_in_notebooks():

@@ -314,7 +314,8 @@ def test_harmonic_low_frequency_equals_static():
     h = exact.harmonic_response(q, 1e-6, core="kelvin-voigt", **loads)
     for name in ("w", "w_x", "u1", "u3", "gamma"):
         a, b = getattr(h, name), getattr(s, name)
-        np.testing.assert_allclose(a.real, b, rtol=0, atol=2e-14 * np.max(np.abs(b)))  # measured 2e-15
+        # two transfer-matrix solves: round-off ~ cond eps of the field's scale; achieved 2e-15 .. 2.3e-14 (by build)
+        np.testing.assert_allclose(a.real, b, rtol=0, atol=2e-13 * np.max(np.abs(b)))
     # the imaginary part: the core's loss eta omega/omega_ref = 6e-10 (measured 1.9e-11 of w(L))
     assert abs(h.tip_deflection - s.tip_deflection) < 2e-10 * abs(s.tip_deflection)
 

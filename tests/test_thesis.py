@@ -260,10 +260,11 @@ def test_equivalent_g2_and_e1(repro):
 
 
 def test_default_problem_is_the_bundled_table1_file():
-    """The default problem is the bundled file (it once pointed inside the package after a move)."""
+    """The default problem is the bundled file, named (a path beside the package once broke a
+    non-editable install; tests/test_install.py runs the wheel)."""
     from acld_opt.reproduce.thesis_table2 import DEFAULT_PROBLEM
 
-    assert DEFAULT_PROBLEM.resolve() == (PROBLEMS / "thesis_table1.toml").resolve()
+    assert load_problem(DEFAULT_PROBLEM) == load_problem(PROBLEMS / "thesis_table1.toml")
     assert ContinuousLoop().c_static == pytest.approx(ContinuousLoop(THESIS).c_static, rel=0)
 
 

@@ -90,7 +90,6 @@ import dataclasses
 import functools
 import math
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy.optimize import brentq, least_squares, minimize_scalar
@@ -131,7 +130,8 @@ DEFAULT_DT = 1e-4  # [s]
 DEFAULT_PERIODS = 2.0  # window length in load periods, from rest
 KG_STEP = 0.005  # grid step of the optimum search
 
-DEFAULT_PROBLEM = Path(__file__).resolve().parents[2] / "problems" / "thesis_table1.toml"
+# By its bundled name, not a path: a path beside the package exists only in a source checkout.
+DEFAULT_PROBLEM = "thesis_table1"
 
 
 def thesis_table2() -> np.ndarray:
