@@ -46,6 +46,8 @@ from .problem.schema import ProblemError
 DEFAULT_PROBLEM = "thesis_table1"
 #: simulate needs a bare beam with a bonded film: its default is the seed's steel beam.
 DEFAULT_SIMULATE_PROBLEM = "plump_steel"
+#: simulate's controller rate [Hz] unless --sample-rate or --continuous: the experiment's.
+SIMULATE_SAMPLE_RATE = 1000.0
 #: Most Ritz functions per field (acld_opt.physics.model.N_MODES_LIMIT, repeated so that
 #: --help needs no CasADi import; tests/test_cli_refusals.py checks they agree).
 N_MODES_LIMIT = 64
@@ -156,18 +158,19 @@ def _problem_path(text: str | None, default: str = DEFAULT_PROBLEM) -> str | Pat
     return default if text is None else text
 
 
-def _check_output(path: str | None) -> None:
-    """--output FILE: refuse before the run if FILE exists or its directory is not writable."""
+def _check_output(path: str | None, option: str = "--output") -> None:
+    """--output FILE (or ``option``, e.g. --plot): refuse before the run if FILE exists or its directory
+    is not writable."""
     if path is None:
         return
     target = Path(path)
     if target.exists() or target.is_symlink():
-        raise FileExistsError(f"--output: {path} exists; choose another name (nothing was overwritten)")
+        raise FileExistsError(f"{option}: {path} exists; choose another name (nothing was overwritten)")
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
-        raise FileNotFoundError(f"--output: directory {parent} does not exist")
+        raise FileNotFoundError(f"{option}: directory {parent} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise PermissionError(f"--output: cannot write in {parent}")
+        raise PermissionError(f"{option}: cannot write in {parent}")
 
 
 def _condition_warning(model) -> None:
@@ -232,7 +235,8 @@ def cmd_modes(args) -> Outcome:
     for i in range(count):
         f, fr = result["frequencies_hz"][i], result["reference"]["frequencies_hz"][i]
         e, er = result["loss_factors"][i], result["reference"]["loss_factors"][i]
-        lines.append(f"{i + 1:>4} {f:>16.6f} {fr:>14.6f} {abs(f - fr) / fr:>9.1e} {e:>13.6f} {er:>10.6f}")
+        # "z": a loss factor that rounds to zero prints 0.000000, never -0.000000
+        lines.append(f"{i + 1:>4} {f:>16.6f} {fr:>14.6f} {abs(f - fr) / fr:>9.1e} {e:>z13.6f} {er:>z10.6f}")
     if varying:
         lines.append(f"{'core' if layer is problem.core else 'free layer'}: material {layer.material.name!r},"
                      " modulus at each mode's own frequency"
@@ -242,7 +246,7 @@ def cmd_modes(args) -> Outcome:
                      " converged")  # fmt: skip
         for i in range(count):
             g = modes.core_modulus[i]
-            lines.append(f"{i + 1:>4} {g.real:>13.5e} {g.imag:>13.5e} {modes.mse_loss_factors[i]:>9.6f}"
+            lines.append(f"{i + 1:>4} {g.real:>13.5e} {g.imag:>z13.5e} {modes.mse_loss_factors[i]:>z9.6f}"
                          f" {modes.iterations[i]:>10d} {'yes' if modes.converged[i] else 'NO'}")  # fmt: skip
     return Outcome(result, "\n".join(lines), failure)
 
@@ -286,10 +290,12 @@ def _save_plot(draw, title: str, path) -> str:
 def cmd_frf(args) -> Outcome:
     import numpy as np
 
-    from .analysis.frf import frf_response
+    from .analysis.frf import RESOLVED_TOL, frf_response, resolved_band_hz
 
     if not args.to_hz > args.from_hz:
         raise ValueError(f"--to: must be above --from ({args.from_hz:g} Hz), got {args.to_hz:g}")
+    if args.points < 2:
+        raise ValueError(f"--points: a band needs at least 2 frequencies, got {args.points}")
     if args.plot is not None:
         _check_output(args.plot)
     problem = load_problem(_problem_path(args.problem))
@@ -297,24 +303,37 @@ def cmd_frf(args) -> Outcome:
 
     model = build_model(problem, args.n_modes)
     _condition_warning(model)
+    edge = resolved_band_hz(model)
+    if args.from_hz > edge:
+        raise ValueError(f"--from: {args.from_hz:g}..{args.to_hz:g} Hz lies above the band the model resolves (up"
+                         f" to {edge:g} Hz at n_modes = {model.n_modes}: its modes above move by more than"
+                         f" {RESOLVED_TOL:g} when two functions per field are dropped); raise --n-modes")  # fmt: skip
     with _MaterialWarnings():
         frf = frf_response(model, np.linspace(args.from_hz, args.to_hz, args.points), output_signal=args.output_signal,
                            reference_points=args.reference_points)  # fmt: skip
     result = frf.to_dict()
     if problem.core is not None and problem.core.material is not None:
         result["material"] = problem.core.material.name
-    peak = int(np.argmax(frf.magnitude))
+    peak = int(np.argmax(np.where(frf.resolved, frf.magnitude, -np.inf)))  # in the band the model resolves
+    beyond = int(np.count_nonzero(~frf.resolved))
     lines = [f"{problem.name}: {problem.description}",
-             f"receptance {args.output_signal} / point force at x = {frf.input_position:g} m, {args.points} points"
+             f"receptance {frf.output_signal} / point force at x = {frf.input_position:g} m, {args.points} points"
              f" {args.from_hz:g}..{args.to_hz:g} Hz; Galerkin (n_modes = {frf.n_modes}, core modulus at every"
              " frequency) beside the exact solution",
-             f"largest |H| = {frf.magnitude[peak]:.6e} m/N at {frf.frequencies_hz[peak]:.4f} Hz",
-             f"{'f [Hz]':>12} {'|H| Galerkin [m/N]':>19} {'|H| exact [m/N]':>16} {'rel.diff':>9}"]  # fmt: skip
+             f"largest |H| = {frf.magnitude[peak]:.6e} m/N at {frf.frequencies_hz[peak]:.4f} Hz"
+             + (f" (of the {args.points - beyond} resolved frequencies)" if beyond else "")]  # fmt: skip
+    if beyond:
+        lines.append(f"WARNING: {beyond} of {args.points} frequencies lie above {edge:.6g} Hz, the band the model"
+                     f" resolves at n_modes = {frf.n_modes} (its modes above move by more than {RESOLVED_TOL:g} when"
+                     " two functions per field are dropped): not resolved, the Galerkin column there is not"
+                     " converged; raise --n-modes")  # fmt: skip
+    lines.append(f"{'f [Hz]':>12} {'|H| Galerkin [m/N]':>19} {'|H| exact [m/N]':>16} {'rel.diff':>9}")
     for fr, h in zip(frf.reference_frequencies_hz, frf.reference_response):
         hg = frf.response[int(np.searchsorted(frf.frequencies_hz, fr))]
-        lines.append(f"{fr:>12.4f} {abs(hg):>19.6e} {abs(h):>16.6e} {abs(hg / h - 1):>9.1e}")
+        lines.append(f"{fr:>12.4f} {abs(hg):>19.6e} {abs(h):>16.6e} {abs(hg / h - 1):>9.1e}"
+                     + ("  (not resolved)" if fr > edge else ""))  # fmt: skip
     if args.plot is not None:
-        lines.append(_save_plot(frf.plot, f"{problem.name}: {args.output_signal} per unit point force", args.plot))
+        lines.append(_save_plot(frf.plot, f"{problem.name}: {frf.output_signal} per unit point force", args.plot))
     return Outcome(result, "\n".join(lines))
 
 
@@ -360,9 +379,9 @@ def cmd_stability(args) -> Outcome:
 
 
 def cmd_reproduce(args) -> Outcome:
-    from .reproduce.thesis_table2 import reproduce_table2
+    from .reproduce.thesis_table2 import check_scheme_problem, reproduce_table2
 
-    problem = load_problem(_problem_path(args.problem))
+    problem = check_scheme_problem(load_problem(_problem_path(args.problem)))  # refused before the run
     _Progress(False)("running the thesis scheme and the continuous-time model")
     r = reproduce_table2(problem)
     result = r.to_dict()
@@ -386,6 +405,7 @@ def cmd_reproduce(args) -> Outcome:
                      f" ({inst.type}, {inst.frequency_rad_s:.4g} rad/s)")
     lines.append(f"continuous model, opposing sign: stable for 0 <= Kg <= {r.continuous_opposing_stable_up_to:g}:"
                  f" {'yes' if r.continuous_opposing_stable else 'NO'}")
+    lines.append(r.linear_theory.text())
     return Outcome(result, "\n".join(lines))
 
 
@@ -442,19 +462,7 @@ def cmd_design(args) -> Outcome:
         from .reproduce.thesis_table2 import LABEL, scheme_optimum
 
         report.thesis_scheme_kg_opt, report.thesis_label = scheme_optimum()[0], LABEL
-    failure = None
-    if not report.solution.success:
-        failure = f"design failed: {report.solution.status}"
-        if settings.alpha > 0 and not report.certificate.certified:
-            failure += f"; --alpha {settings.alpha:g} 1/s is not met (decay rate {report.solution.decay_rate:.4g} 1/s)"
-        elif report.solution.status.startswith("stopped at the time limit"):
-            failure += "; --max-time gives it longer"
-    elif not report.certificate.certified:
-        failure = (f"design not certified at the requested --alpha {settings.alpha:g} 1/s"
-                   f" (LMI: {report.certificate.status})")
-    elif report.spillover:
-        failure = (f"spillover: the gains stabilise the {settings.n_modes}-mode design model but not the full-order"
-                   f" model (decay rate {report.full_model['decay_rate']:.4g} 1/s), also at {MAX_DESIGN_MODES} modes")
+    failure = report.failure  # the one verdict: the exit code, the JSON's success/failure and export read it
     core = getattr(getattr(report.plant, "ss", None), "core_description", "kelvin-voigt")
     if core != "kelvin-voigt":  # a material core's internal-variable form (docs/materials.md, section 8)
         report_dict_extra["time_domain_core"] = core
@@ -482,14 +490,11 @@ def _gain_matrix_design(args) -> Outcome:
 
 
 def _problem_record(given) -> dict:
-    """The problem file's text in the design JSON, so that ``acld-opt export`` can rebuild the plant."""
-    from .problem.reader import _resolve
+    """The problem file's text in the design JSON (and that of the files its [robust] section lists),
+    so that ``acld-opt export`` can rebuild the plant from any directory."""
+    from .control.export import problem_record
 
-    path = _resolve(_problem_path(given))
-    try:
-        return {"problem_source": str(path), "problem_toml": path.read_text(encoding="utf-8")}
-    except OSError:
-        return {"problem_source": str(path), "problem_toml": None}
+    return problem_record(_problem_path(given))
 
 
 def cmd_export(args) -> Outcome:
@@ -499,7 +504,7 @@ def cmd_export(args) -> Outcome:
     check_output_directory(args.output_dir, formats)
     try:
         result, files = export_design(args.design, args.sample_rate, formats, args.method, args.allow_aliasing,
-                                      progress=_Progress(args.quiet))  # fmt: skip
+                                      progress=_Progress(args.quiet), allow_failed=args.allow_failed)  # fmt: skip
     except ProblemError:
         raise
     except ValueError as exc:
@@ -517,6 +522,9 @@ def cmd_export(args) -> Outcome:
     if result["aliasing_allowed"] and args.sample_rate < 2 * result["highest_kept_mode_hz"]:
         _warn(f"--sample-rate {args.sample_rate:g} Hz aliases the kept mode at {result['highest_kept_mode_hz']:.6g} Hz"
               " (--allow-aliasing)")  # fmt: skip
+    if result.get("design_failure"):
+        lines.insert(1, f"  FAILED DESIGN exported (--allow-failed): {result['design_failure']}")
+        _warn(f"exporting a design that did not succeed (--allow-failed): {result['design_failure']}")
     lines += [f"  wrote {f}" for f in result["files"]]
     failure = None if c["stable"] else f"the sampled-data loop is unstable at {args.sample_rate:g} Hz"
     return Outcome(result, "\n".join(lines), failure)
@@ -541,7 +549,7 @@ def cmd_simulate(args) -> Outcome:
     if args.tip_deflection is None and not seed_initial_condition(problem, args.mode):
         raise ProblemError(f"--tip-deflection: the seed gives no initial condition for mode {args.mode} of"
                            f" {problem.name!r}; give the release amplitude with --tip-deflection M")  # fmt: skip
-    rate = None if args.continuous else args.sample_rate
+    rate = None if args.continuous else (args.sample_rate or SIMULATE_SAMPLE_RATE)
     try:
         result = run_damper(problem, args.vc, mode=args.mode, sample_rate=rate, sensor=args.sensor,
                             tip_deflection=args.tip_deflection, t_end=args.t_end,
@@ -562,6 +570,8 @@ def cmd_simulate(args) -> Outcome:
              f"  v = -{args.vc:g} V sgn({out['sensor']}), "
              + (f"sampled at {rate:g} Hz" if rate else "continuous (event location)")
              + f", mode {args.mode} ({out['frequency_hz']:.4g} Hz), alpha = {out['moment_constant_N_m_per_V']:.3g} N m/V"]  # fmt: skip
+    if result.linear_theory is not None:
+        lines.append(f"  {result.linear_theory.text()}")
     if out["settling_time_s"] is not None:
         lines.append(f"  settling time {out['settling_time_s']:.3f} s ({out['settling_definition']})")
     else:
@@ -574,7 +584,7 @@ def cmd_simulate(args) -> Outcome:
               " sign law cannot follow the mode (aliasing)")  # fmt: skip
     eta = out["equivalent_loss_factor"]
     for amp, value in eta[:: max(1, len(eta) // 8)]:
-        lines.append(f"  amplitude {amp:.4g} {units}: equivalent loss factor {value:.4f}")
+        lines.append(f"  amplitude {amp:.4g} {units}: equivalent loss factor {value:z.4f}")
     failure = None
     if out["status"] != "completed":
         failure = f"simulation {out['status']}: the run stopped before its end"
@@ -588,12 +598,14 @@ _OPTIONS = {"vc": "--vc", "sample_rate": "--sample-rate", "mode": "--mode", "sen
 
 def _band(text: str) -> tuple[float, float]:
     """--band F1:F2 [Hz], 0 < F1 < F2."""
+    rule = "must be F1:F2 in Hz with 0 < F1 < F2 (e.g. 10:10000)"
     lo, sep, hi = text.partition(":")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"must be F1:F2 in Hz (e.g. 10:10000), got {text!r}")
-    f1, f2 = _positive_float(lo), _positive_float(hi)
-    if not f2 > f1:
-        raise argparse.ArgumentTypeError(f"F2 must be above F1, got {text!r}")
+    try:
+        f1, f2 = float(lo), float(hi)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{rule}, got {text!r}") from None
+    if not (sep and 0 < f1 < f2 and math.isfinite(f2)):
+        raise argparse.ArgumentTypeError(f"{rule}, got {text!r}")
     return f1, f2
 
 
@@ -603,15 +615,17 @@ def cmd_material(args) -> Outcome:
     from .problem.reader import load_material
 
     if args.plot is not None:
-        _check_output(args.plot)
-    material = load_material(args.material, Path.cwd())
+        _check_output(args.plot, "--plot")
+    material = load_material(args.material, Path.cwd(), where="MATERIAL")
     with _MaterialWarnings():
         fit = fit_material(material, args.model, args.terms, args.band)
     result = fit.to_dict()
     coeffs = result["coefficients"]
-    lines = [(f"material {fit.name!r}: {args.model.upper()} law, {fit.terms} terms, least squares on log G' and eta"
-              f" at {fit.frequencies_hz.size} points over {fit.band_hz[0]:g}..{fit.band_hz[1]:g} Hz"
-              f" ({fit.seconds:.2f} s; {fit.message})"),
+    lines = [(f"{'' if fit.success else 'FAILED (not converged): '}material {fit.name!r}: {args.model.upper()} law,"
+              f" {fit.terms} terms, least squares on log G' and eta at {fit.frequencies_hz.size} points over"
+              f" {fit.band_hz[0]:g}..{fit.band_hz[1]:g} Hz ({fit.seconds:.2f} s)"),
+             (f"optimiser: {'converged' if fit.success else 'NOT converged'} ({fit.message}); residual (half the sum"
+              f" of squares) {fit.cost:.6g}"),
              "coefficients (SI): " + "; ".join(f"{k} = {v:.6g}" if isinstance(v, float)
                                                else f"{k} = [{', '.join(f'{x:.6g}' for x in v)}]"
                                                for k, v in coeffs.items()),
@@ -619,8 +633,13 @@ def cmd_material(args) -> Outcome:
              f"{'decade [Hz]':>22} {'storage err':>12} {'eta err':>10}"]  # fmt: skip
     for d in fit.per_decade:
         lines.append(f"{d['from_hz']:>10.4g}..{d['to_hz']:<10.4g} {d['storage_error']:>12.2e} {d['loss_factor_error']:>10.2e}")
-    lines.append(f"passive: min loss factor {fit.min_loss_factor:.3e} over 1e-3..1e6 Hz (coefficients > 0)")
+    lines.append(f"passive: min loss factor {fit.min_loss_factor:z.3e} over 1e-3..1e6 Hz (coefficients > 0)")
     failure = None if fit.min_loss_factor >= 0 else "the fitted law is not passive (negative loss factor)"
+    if not fit.success:  # a fit that did not converge is no answer (docs/materials.md, section 8.1)
+        zeta = getattr(fit.law, "zeta", ())
+        drift = (f"; its terms drift towards overdamped ones (zeta up to {max(zeta):.3g}), in whose limit a GHM term"
+                 " is an ADF term: --model adf" if zeta and max(zeta) > 1 else "")  # fmt: skip
+        failure = f"material fit: the {args.model.upper()} fit did not converge ({fit.message}){drift}"
     if args.plot is not None:
         lines.append(_save_plot(fit.plot, f"{fit.name}: {args.model.upper()} fit, {fit.terms} terms", args.plot))
     return Outcome(result, "\n".join(lines), failure)
@@ -671,7 +690,8 @@ def _add_study_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("study", metavar="STUDY.toml", help="the study file")
     where = p.add_mutually_exclusive_group()
     where.add_argument("--workers", type=_study_workers, default=None, metavar="N",
-                       help="evaluate on a local Dask cluster of N worker processes (default: serial)")
+                       help="evaluate on a local Dask cluster of N worker processes (default: serial; more than"
+                            " the machine's CPUs are capped to them, with a warning)")
     where.add_argument("--scheduler", default=None, metavar="ADDR",
                        help="evaluate on the Dask cluster whose scheduler is at ADDR (tcp://host:8786)")
     p.add_argument("--output", dest="results", default=None, metavar="PATH",
@@ -687,6 +707,8 @@ def _add_study_parser(subparsers) -> argparse.ArgumentParser:
 def cmd_study(args):
     """Run ``args.study`` (``studies/README.md``); the results file is ``--output`` (dest
     ``results``: a Parquet file, not the JSON of the other commands)."""
+    import warnings
+
     from .study import describe, load_study, plot_study, run_study
 
     plot = Path(args.plot) if getattr(args, "plot", None) else None
@@ -697,8 +719,10 @@ def cmd_study(args):
             raise ProblemError(f"--plot: directory {plot.parent} does not exist")
     study = load_study(args.study)
     t0 = time.perf_counter()
-    results = run_study(study, workers=args.workers, scheduler=args.scheduler, output=args.results,
-                        quiet=args.quiet)  # fmt: skip
+    with warnings.catch_warnings():  # a warning of the run (e.g. workers capped) as one line, when it happens
+        warnings.showwarning = lambda message, *rest, **kw: _warn(str(message))
+        results = run_study(study, workers=args.workers, scheduler=args.scheduler, output=args.results,
+                            quiet=args.quiet)  # fmt: skip
     seconds = time.perf_counter() - t0
     if plot is not None:
         plot_study(results, path=plot)
@@ -877,8 +901,9 @@ def build_parser() -> argparse.ArgumentParser:
     frf.add_argument("--points", type=_int_up_to(100000, "one dense solve each"), default=400, metavar="N",
                      help="frequencies (default 400)")  # fmt: skip
     frf.add_argument("--output-signal", choices=("tip_displacement", "sensor_displacement", "load_displacement"),
-                     default="tip_displacement",
-                     help="w(L) (clamped-free), w at [beam] sensor_position, or w at the load (driving point)")  # fmt: skip
+                     default=None,
+                     help="w(L) (clamped-free), w at [beam] sensor_position (default: the problem's sensor, the tip"
+                     " of a clamped-free beam, midspan otherwise), or w at the load (driving point)")  # fmt: skip
     frf.add_argument("--reference-points", type=_int_up_to(200, "each is an exact solve"), default=5, metavar="K",
                      help="frequencies with the exact solution beside (default 5, spread over the band)")  # fmt: skip
     frf.add_argument("--n-modes", type=n_modes_type, default=None, metavar="N", help=n_modes_help)
@@ -966,7 +991,8 @@ def build_parser() -> argparse.ArgumentParser:
         " design) and write it to --output DIR: controller.json, controller.py (a python-control StateSpace with dt),"
         " C (acld_controller.h/.c with acld_step(state, measurement) -> command around CasADi's generated code)."
         " A gain-matrix design (design --gains) exports u = -K y: acld_step(state, measurement, command) writes"
-        " one command per patch; a design that did not succeed is refused."
+        " one command per patch. A design that did not succeed (failed, not certified, spilled over) is refused"
+        " unless --allow-failed."
         " Exits 3 when the sampled-data loop is unstable (the files are still written, marked).",
     )
     exp.add_argument("design", metavar="DESIGN.json", help="a file written by acld-opt design --output FILE")
@@ -980,6 +1006,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="discretisation of a dynamic compensator (default tustin)")  # fmt: skip
     exp.add_argument("--allow-aliasing", action="store_true",
                      help="accept a rate below twice the highest kept mode's frequency (warned)")  # fmt: skip
+    exp.add_argument("--allow-failed", action="store_true",
+                     help="export a design that did not succeed (its file's success is false: failed, not"
+                          " certified, spilled over or stopped at --max-time); warned, and the files say why")  # fmt: skip
     exp.add_argument("--json", action="store_true", help="print the result as JSON on stdout instead of text")
     exp.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     exp.set_defaults(run=cmd_export, output=None)
@@ -1011,11 +1040,15 @@ def build_parser() -> argparse.ArgumentParser:
     simu.add_argument("--mode", type=_int_up_to(6, "the damper plant has 6 Ritz functions"), default=1, metavar="N",
                       help="mode released (default 1)")  # fmt: skip
     simu.add_argument("--tip-deflection", type=_positive_float, default=None, metavar="M",
-                      help="initial tip deflection [m] of the released mode (default: the seed's, where it gives one)")  # fmt: skip
-    simu.add_argument("--sample-rate", type=_positive_float, default=1000.0, metavar="HZ",
-                      help="controller rate with a zero-order hold [Hz] (default 1000, as in the experiment); the run"
-                           " may have at most 2e6 samples")  # fmt: skip
-    simu.add_argument("--continuous", action="store_true", help="continuous law with event location instead")
+                      help="initial tip deflection [m] of the released mode (default: the seed's, where it gives one);"
+                           " flagged beyond 0.1 L and refused beyond 0.2 L, the reach of the model's linear beam"
+                           " theory (there the linear tip deflection of a tip-loaded cantilever is 1 %% and 4 %% above"
+                           " the large-deflection one; README, small-deflection linear theory)")  # fmt: skip
+    timing = simu.add_mutually_exclusive_group()
+    timing.add_argument("--sample-rate", type=_positive_float, default=None, metavar="HZ",
+                        help=f"controller rate with a zero-order hold [Hz] (default {SIMULATE_SAMPLE_RATE:g}, as in the"
+                             " experiment); the run may have at most 2e6 samples")  # fmt: skip
+    timing.add_argument("--continuous", action="store_true", help="continuous law with event location instead")
     simu.add_argument("--t-end", type=_positive_float, default=None, metavar="S",
                       help="run length [s] (default 1.2 x the half-cycle estimate of the settling time + 5 periods)")  # fmt: skip
     simu.add_argument("--sensor", choices=("tip_velocity", "tip_slope_rate"), default=None,
@@ -1037,17 +1070,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="fit a GHM, ADF or Prony law to a table or fractional law over a band",
         description="Fit an internal-variable law (docs/materials.md, section 8) to MATERIAL over --band F1:F2 [Hz]:"
         " bounded least squares on log storage modulus and loss factor, every coefficient > 0 (passive and causal);"
-        " prints the coefficients and the error per decade.",
+        " prints the coefficients, the optimiser's verdict with the residual, and the error per decade. A fit that"
+        " does not converge exits 3 (the report still printed, marked FAILED).",
     )
     fit.add_argument("material", metavar="MATERIAL", help="bundled material name or material TOML file")
-    fit.add_argument("--model", choices=("ghm", "adf", "prony"), default="ghm", help="law to fit (default ghm)")
+    fit.add_argument("--model", choices=("ghm", "adf", "prony"), default="adf",
+                     help="law to fit (default adf: it converges on the bundled materials; a fit that does not"
+                          " converge exits 3)")  # fmt: skip
     fit.add_argument("--terms", type=_int_up_to(20, "more terms only add unidentifiable relaxations"), default=4,
                      metavar="N", help="terms (mini-oscillators, fields or branches; default 4)")  # fmt: skip
-    fit.add_argument("--band", type=_band, required=True, metavar="F1:F2", help="frequency band [Hz], e.g. 10:10000")
+    fit.add_argument("--band", type=_band, required=True, metavar="F1:F2",
+                     help="frequency band [Hz], 0 < F1 < F2, e.g. 10:10000")  # fmt: skip
     fit.add_argument("--plot", default=None, metavar="FILE",
                      help="write a storage modulus / loss factor plot (PNG) to FILE (must not exist)")  # fmt: skip
     _add_output(fit)
     fit.set_defaults(run=cmd_material)
+    # "--band -10:100" is a (bad) value, not an option: let _band state the rule for it
+    import re
+
+    fit._negative_number_matcher = re.compile(r"^-(?:\d|\.\d)")
     return parser
 
 

@@ -32,12 +32,14 @@ def call(capsys, *args):
 
 
 def refused(capsys, code_wanted, *args, names):
-    """Run, expect exit ``code_wanted`` and exactly one stderr line that names ``names``."""
+    """Run, expect exit ``code_wanted`` and exactly one stderr line that names ``names`` (one, or several)."""
     code, out, err = call(capsys, *args)
     lines = err.strip().splitlines()
     assert code == code_wanted, err
     assert len(lines) == 1, err
-    assert lines[0].startswith("acld-opt: error: ") and names in lines[0], lines[0]
+    assert lines[0].startswith("acld-opt: error: "), lines[0]
+    for name in [names] if isinstance(names, str) else names:
+        assert name in lines[0], lines[0]
     return out, lines[0]
 
 

@@ -139,6 +139,93 @@ def test_brl_norm_brackets_the_dense_sweep():
         print(f"{name}: BRL {cert.gamma:.12g}, sweep {cert.sweep:.12g} (gap {cert.relative_gap:.1e})")
 
 
+def _brl_coordinates(A, b, c):
+    """brl_norm's LMI coordinates (balanced, time-scaled by the fastest eigenvalue, scaled by the sweep's
+    peak: the norm is 1 there), rebuilt here to forge the solver's answers in them."""
+    from acld_opt.control import hinf
+
+    B, C = b[:, None], c[None, :]
+    Ab, Bb, Cb = hinf._balanced(A, B, C)
+    s, peak = np.abs(np.linalg.eigvals(Ab)).max(), hinf.sweep_peak(A, B, C)[0]
+    return Ab / s, Bb / (s * np.sqrt(peak)), Cb / np.sqrt(peak)
+
+
+def _brl_lmi_max_eig(As, Bs, Cs, P, gamma):
+    """Largest eigenvalue of [[A^T P + P A, P B, C^T], [B^T P, -g, 0], [C, 0, -g]] (numpy, D = 0)."""
+    z = np.zeros((1, 1))
+    M = np.block([[As.T @ P + P @ As, P @ Bs, Cs.T], [Bs.T @ P, -gamma * np.eye(1), z], [Cs, z, -gamma * np.eye(1)]])
+    return float(np.linalg.eigvalsh(0.5 * (M + M.T)).max())
+
+
+def _forged_brl_solve(P_forged, gamma_forged):
+    """A stand-in for cvxpy's Problem.solve that claims "optimal" for every problem brl_norm poses: the
+    given P, gamma (the SDP) and a margin eta = 1 (each feasibility problem)."""
+    import cvxpy as cp
+
+    def solve(self, *args, **kwargs):
+        for var in self.variables():
+            if var.shape == P_forged.shape:
+                var.value = P_forged
+            else:
+                var.value = gamma_forged if isinstance(self.objective, cp.Minimize) else 1.0
+        self._status = "optimal"
+        return 0.0
+
+    return solve
+
+
+def test_brl_recheck_refuses_a_forged_solver_answer(monkeypatch):
+    """brl_norm rechecks the solver's P by eigenvalues and its bound against the dense sweep: a solver
+    that claims "optimal" (cvxpy's solve monkeypatched) with a P that is no certificate at the gamma it is
+    claimed for must be refused, and a certificate only at a larger gamma is not confirmed. Two modes
+    (1 rad/s, zeta 0.02; 3 rad/s, zeta 0.05); every forged P is checked by numpy eigenvalues here first."""
+    import cvxpy as cp
+    import scipy.linalg as sla
+
+    from acld_opt.control.hinf import brl_norm
+
+    def osc(w, z):
+        return np.array([[0.0, 1.0], [-(w**2), -2 * z * w]])
+
+    A = sla.block_diag(osc(1.0, 0.02), osc(3.0, 0.05))
+    b, c = np.array([0.0, 1.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.5, 0.0])
+    honest = brl_norm(A, b, c)
+    assert honest.certified and honest.confirmed
+    As, Bs, Cs = _brl_coordinates(A, b, c)
+    # X: the stabilising solution of A^T X + X A + (X B B^T X + C^T C) / g + 1e-6 I = 0 at g = 1.005 (the
+    # norm is 1 in these units): a certificate for gamma >= 1.005, none at 1.001 or below.
+    X = sla.solve_continuous_are(As, Bs, Cs.T @ Cs / 1.005 + 1e-6 * np.eye(4), -1.005 * np.eye(1))
+    assert np.linalg.eigvalsh(X).min() > 0
+    assert _brl_lmi_max_eig(As, Bs, Cs, X, 1.01) < 0 < _brl_lmi_max_eig(As, Bs, Cs, X, 1.001)
+    # P_L: A^T P + P A = -I certifies exactly gamma > max eig(P B B^T P + C^T C) (Schur), 25 here.
+    P_L = sla.solve_continuous_lyapunov(As.T, -np.eye(4))
+    gamma_L = np.linalg.eigvalsh(P_L @ Bs @ Bs.T @ P_L + Cs.T @ Cs).max()
+    assert gamma_L > 2 and _brl_lmi_max_eig(As, Bs, Cs, P_L, 1.01) > 0
+
+    # 1. A certificate at a larger gamma than the sweep's peak, the SDP's optimum claimed at half the peak:
+    # certified only where the recheck passes (1.01 x the peak, never below the sweep), and not confirmed.
+    monkeypatch.setattr(cp.Problem, "solve", _forged_brl_solve(X, 0.5))
+    cert = brl_norm(A, b, c)
+    assert cert.certified and cert.max_eig_lmi < 0 and cert.min_eig_P > 0
+    assert cert.gamma == pytest.approx(1.01 * cert.sweep, rel=1e-12) and cert.gamma >= honest.gamma
+    assert not cert.confirmed and cert.relative_gap == pytest.approx(1e-2, rel=1e-9)
+    # 2. gamma too small for the P: P_L claimed at every gamma tried (<= 1.01 x the peak) and an SDP
+    # optimum below the peak: no certificate.
+    monkeypatch.setattr(cp.Problem, "solve", _forged_brl_solve(P_L, 0.5))
+    cert = brl_norm(A, b, c)
+    assert not cert.certified and cert.gamma is None and not cert.confirmed
+    assert "no P passed the eigenvalue recheck" in cert.status
+    # 3. P not positive definite (-X, -P_L): refused.
+    for P in (-X, -P_L):
+        monkeypatch.setattr(cp.Problem, "solve", _forged_brl_solve(P, 1.0))
+        cert = brl_norm(A, b, c)
+        assert not cert.certified and cert.gamma is None
+    # 4. Control: the SDP optimum claimed at P_L's own gamma: the trials above it pass the recheck.
+    monkeypatch.setattr(cp.Problem, "solve", _forged_brl_solve(P_L, 1.001 * gamma_L))
+    cert = brl_norm(A, b, c)
+    assert cert.certified and not cert.confirmed and cert.gamma > gamma_L * cert.sweep
+
+
 def test_sweep_agrees_with_python_control_norm():
     """python-control's norm(sys, 'inf') (slycot's ab13dd) where slycot is installed. Not a project
     dependency: installing it also switches python-control's lqr/lqe to slycot, which moves the LQR
@@ -181,6 +268,25 @@ def test_hinf_design_converges_and_is_certified():
 # ---------------------------------------------------------------------------------
 # Robust design over a set of plants (--robust-g2)
 # ---------------------------------------------------------------------------------
+def _h2_lyapunov(plant, K):
+    """h2 = b_d^T P b_d, (A - b k)^T P + P (A - b k) + c^T c + r k^T k = 0 (scipy), k = K C_y, with the
+    default weight r = (s / 10)^2, s = c_z (-A)^-1 b_u the static tip response to the strain."""
+    import scipy.linalg as sla
+
+    r = float(plant.c_z @ np.linalg.solve(-plant.A, plant.b_u) / 10) ** 2
+    k = K @ plant.C_y
+    Acl = plant.A - np.outer(plant.b_u, k)
+    P = sla.solve_continuous_lyapunov(Acl.T, -(np.outer(plant.c_z, plant.c_z) + r * np.outer(k, k)))
+    return float(plant.b_d @ P @ plant.b_d)
+
+
+def _strain_at_load(plant, K):
+    """|eps| = |k x| under the design load, x = (i w_d I - A + b k)^-1 b_d (numpy)."""
+    k = K @ plant.C_y
+    x = np.linalg.solve(1j * plant.omega_d * np.eye(plant.n) - plant.A + np.outer(plant.b_u, k), plant.b_d)
+    return float(abs(k @ x))
+
+
 @pytest.mark.parametrize("law", ["displacement", "pd"])
 def test_robust_design_minimises_the_worst_case_over_g2(law):
     """One gain set, one Lyapunov matrix per plant (G2 -50 %, nominal, +50 %): the worst h2 is
@@ -199,7 +305,22 @@ def test_robust_design_minimises_the_worst_case_over_g2(law):
     nominal = optimise_gains(plants[1], DesignSettings(law=law))
     worst_nominal = max(objective_value(p, nominal.K, settings) for p in plants)
     assert sol.objective < worst_nominal
-    assert sol.objective == pytest.approx(max(r["h2"] for r in per), rel=1e-12)
+    # Each plant's h2 at the robust gains by scipy's Lyapunov solver on the closed loop built here, the
+    # default r = (c_z (-A)^-1 b_u / 10)^2 written out; the objective is the worst (largest) of them, the
+    # decay rate the least over the set and the strain amplitude the worst plant's (numpy solve at w_d).
+    h2 = np.array([_h2_lyapunov(p, sol.K) for p in plants])
+    err = max(abs(r["h2"] / h - 1) for r, h in zip(per, h2))
+    assert err < 1e-12  # achieved 0, 0 (the same scipy Lyapunov solve: round-off only)
+    assert sol.objective == pytest.approx(h2.max(), rel=1e-12)  # achieved 0
+    assert h2.min() < h2.max() * (1 - 1e-3)  # the best plant (G2 +50 %) is not a worst one
+    decays = [-np.max(np.linalg.eigvals(p.A - np.outer(p.b_u, sol.K @ p.C_y)).real) for p in plants]
+    assert sol.decay_rate == pytest.approx(min(decays), rel=1e-12)  # achieved 0
+    strains = [_strain_at_load(p, sol.K) for p in plants]
+    assert min(strains) < max(strains) * (1 - 1e-3)  # a strain of the wrong plant would show
+    # At the minimax two plants are active (G2 -50 % and the nominal, docs/design.md) with h2 equal to the
+    # NLP's tolerance, so "the worst plant's strain" would be round-off's pick: the set's is the largest.
+    assert sol.strain_amplitude == pytest.approx(max(strains), rel=1e-12), strains  # achieved 1e-16
+    print(f"robust {law}: h2 per plant {h2} (rows {err:.1e}), strain {sol.strain_amplitude:.6g} of {strains}")
     for p in plants:
         assert certify(p.closed_loop(sol.K)).certified
 

@@ -138,7 +138,21 @@ def test_robust_design_over_five_plants_is_a_local_minimax():
               for f in (0.5, 0.75, 1.0, 1.25, 1.5)]  # fmt: skip
     sol, per = optimise_robust(plants, settings)
     assert sol.success, sol.status
-    assert sol.objective == pytest.approx(max(r["h2"] for r in per), rel=1e-12)
+    # each plant's h2 at sol.K from scipy's Lyapunov solution, written out here: eps = -K y, y = C_y x,
+    # h2 = b_d^T P b_d with A_cl^T P + P A_cl + c_z^T c_z + r (K C_y)^T (K C_y) = 0, A_cl = A - b_u K C_y and
+    # r = (s / 10)^2, s = c_z (-A)^-1 b_u the plant's static tip response to the strain (docs/design.md)
+    h2 = []
+    for p in plants:
+        k = sol.K @ p.C_y
+        A_cl = p.A - np.outer(p.b_u, k)
+        assert np.max(np.linalg.eigvals(A_cl).real) < 0
+        r = (float(p.c_z @ np.linalg.solve(-p.A, p.b_u)) / 10) ** 2
+        h2.append(_j(A_cl, np.outer(p.c_z, p.c_z) + r * np.outer(k, k), p.b_d))
+    rel = np.array([d["h2"] for d in per]) / h2 - 1
+    print(f"robust x5: per-plant h2 {np.array(h2)}, the solver's off by {np.abs(rel).max():.1e}")
+    # achieved 0 (the same equations, solved once more; round-off at most: bar 1e-12)
+    np.testing.assert_allclose([d["h2"] for d in per], h2, rtol=1e-12)
+    assert sol.objective == pytest.approx(max(h2), rel=1e-12)
     nominal = optimise_gains(plants[2], settings)
     assert sol.objective < max(objective_value(p, nominal.K, settings) for p in plants)
     for p in plants:

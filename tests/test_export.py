@@ -1,5 +1,9 @@
 """acld-opt export: discretisation, the sampled-data recheck on the full model, and the written
-controller (JSON, python-control, C compiled with the system compiler and driven through ctypes)."""
+controller (JSON, python-control, C compiled with the system compiler and driven through ctypes).
+
+The discretisation is checked against each method's definition, written out here (Tustin: the bilinear
+map of the transfer function; ZOH: step invariance, by scipy's expm), not against cont2discrete, which
+the export itself calls; the C step is then compared with the exported Python step."""
 
 import ctypes
 import importlib.util
@@ -34,6 +38,14 @@ def _ppf_controller():
     A = np.block([[blocks[0], np.zeros((2, 2))], [np.zeros((2, 2)), blocks[1]]])
     return Controller(A, np.array(B)[:, None], np.array(C)[None, :], np.zeros((1, 1)), ("sensor_displacement",),
                       "strain", "ppf")  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def ppf_design(tmp_path_factory):
+    """``acld-opt design --law ppf`` on thesis_table1: a second-order PPF filter (475.5 rad/s, damping 0.48)."""
+    path = tmp_path_factory.mktemp("ppf") / "ppf.json"
+    assert main(["design", "--law", "ppf", "--quiet", "--output", str(path)]) == 0
+    return path
 
 
 def _compile(tmp_path, files):
@@ -71,6 +83,90 @@ def test_generated_c_matches_the_python_controller(tmp_path, method):
     err = np.abs(got - ref).max() / np.abs(ref).max()
     print(f"C vs python, {method}: max relative difference {err:.1e} over 1000 steps")
     assert err < 1e-12  # achieved 1.8e-16 (tustin), 9e-17 (zoh): round-off
+
+
+# -- the discretisation against its definition (not against scipy's cont2discrete, which export calls) --------
+def _transfer(A, B, C, D, points):
+    """C (p I - A)^-1 B + D of a single-input single-output system at each complex point p."""
+    n = A.shape[0]
+    return np.array([(C @ np.linalg.solve(p * np.eye(n) - A, B) + D)[0, 0] for p in points])
+
+
+def tustin_miss(cont, disc, T):
+    """The bilinear map's definition, H_d(z) = H_c((2/T)(z - 1)/(z + 1)), at 50 points of the unit circle
+    up to 0.99 of Nyquist: the largest miss relative to max |H_c| (0 for an exact Tustin discretisation)."""
+    z = np.exp(1j * np.linspace(0.01, 0.99, 50) * np.pi)
+    hc = _transfer(*cont, 2 / T * (z - 1) / (z + 1))
+    return float(np.abs(_transfer(*disc, z) - hc).max() / np.abs(hc).max())
+
+
+def zoh_miss(cont, step_samples, T):
+    """Step invariance, ZOH's definition: the discrete step response (``step_samples``, y[0..N-1] under a unit
+    input from k = 0) against the continuous one at t = kT, C int_0^t e^(A s) ds B + D (the integral as the
+    top-right block of expm([[A, B], [0, 0]] t), scipy), relative to its largest value."""
+    A, B, C, D = cont
+    n = A.shape[0]
+    aug = np.zeros((n + 1, n + 1))
+    aug[:n, :n], aug[:n, n:] = A, B
+    import scipy.linalg as sla
+
+    yc = np.array([(C @ sla.expm(aug * k * T)[:n, n:] + D)[0, 0] for k in range(len(step_samples))])
+    return float(np.abs(np.asarray(step_samples) - yc).max() / np.abs(yc).max())
+
+
+def _step_samples(A, B, C, D, N=400):
+    x, out = np.zeros(A.shape[0]), []
+    for _ in range(N):
+        out.append(float((C @ x + D[:, 0])[0]))
+        x = A @ x + B[:, 0]
+    return out
+
+
+@pytest.mark.parametrize("method", ["tustin", "zoh"])
+def test_discretise_meets_the_definition_of_its_method(method):
+    """The 4th-order PPF compensator at 20 kHz (its second filter at 16130 rad/s, omega T = 0.8): the chosen
+    method meets its definition to round-off, and the other method's definition misses by 15 % .. 20 %, so
+    exporting with the wrong method cannot pass."""
+    c = _ppf_controller()
+    cont, T = (c.A, c.B, c.C, c.D), 1 / 20000.0
+    d = discretise(c, T, method)
+    disc = (d.A, d.B, d.C, d.D)
+    misses = {"tustin": tustin_miss(cont, disc, T), "zoh": zoh_miss(cont, _step_samples(*disc), T)}
+    own, other = misses[method], misses["zoh" if method == "tustin" else "tustin"]
+    print(f"{method}: its own definition missed by {own:.1e}, the other's by {other:.1e}")
+    assert d.dt == T and d.parameters["discretisation"] == method
+    assert own < 1e-13  # achieved 3.9e-16 (tustin), 1.0e-15 (zoh over 400 steps): round-off
+    assert other > 0.1  # achieved 0.15 (zoh's step invariance of the tustin export), 0.20 (the converse)
+
+
+@pytest.mark.parametrize("method", ["tustin", "zoh"])
+def test_exported_ppf_controller_is_its_continuous_design_discretised(ppf_design, tmp_path, capsys, method):
+    """End to end: ``acld-opt export --method M`` of a ``--law ppf`` design at 10 kHz (the kept modes need
+    5.5 kHz). The controller in controller.json, and controller.py's (its matrices; for ZOH its ``step``
+    driven by a unit step), meets the definition of M against the continuous controller of the design
+    file; the other method's definition misses by 1.1 % .. 1.6 % (the filter at 475.5 rad/s, omega T = 0.048)."""
+    cont_data = json.loads(ppf_design.read_text())["controller"]
+    assert cont_data["dt"] is None and cont_data["kind"] == "ppf"
+    cont = tuple(np.array(cont_data[k], dtype=float) for k in "ABCD")
+    out = tmp_path / "ctrl"
+    assert main(["export", str(ppf_design), "--sample-rate", "10000", "--method", method, "--format", "json",
+                 "--format", "python", "--output", str(out), "--quiet"]) == 0  # fmt: skip
+    capsys.readouterr()
+    saved = json.loads((out / "controller.json").read_text())["controller"]
+    T = saved["dt"]
+    assert T == pytest.approx(1e-4, rel=1e-15)
+    spec = importlib.util.spec_from_file_location(f"exported_ppf_{method}", out / "controller.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    x = np.zeros(mod.A.shape[0])
+    json_disc = tuple(np.array(saved[k], dtype=float) for k in "ABCD")
+    for where, disc, steps in (("controller.json", json_disc, _step_samples(*json_disc)),
+                               ("controller.py", (mod.A, mod.B, mod.C, mod.D), [mod.step(x, [1.0]) for _ in range(400)])):  # fmt: skip
+        misses = {"tustin": tustin_miss(cont, disc, T), "zoh": zoh_miss(cont, steps, T)}
+        print(f"export --method {method}, {where}: tustin's definition missed by {misses['tustin']:.1e}, zoh's"
+              f" by {misses['zoh']:.1e}")  # fmt: skip
+        assert misses[method] < 1e-13  # achieved 1.1e-15 (tustin), 4.3e-15 (zoh, 400 steps): round-off
+        assert misses["zoh" if method == "tustin" else "tustin"] > 5e-3  # achieved 1.1e-2, 1.6e-2
 
 
 def test_refuses_a_file_that_is_not_a_design(tmp_path, capsys):
@@ -157,11 +253,10 @@ def test_sampled_h2_agrees_with_the_simulator():
 
 
 @pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on this machine")
-def test_ppf_design_exports_to_c_matching_its_python_controller(tmp_path, capsys):
+def test_ppf_design_exports_to_c_matching_its_python_controller(ppf_design, tmp_path, capsys):
     """End to end: design --law ppf, export --format c --format python at 100 kHz (Tustin); the
     compiled acld_step against the exported controller.py's step over 1,000 samples."""
-    design = tmp_path / "ppf.json"
-    assert main(["design", "--law", "ppf", "--quiet", "--output", str(design)]) == 0
+    design = ppf_design
     out = tmp_path / "ctrl"
     assert main(["export", str(design), "--sample-rate", "100000", "--format", "c", "--format", "python", "--output",
                  str(out), "--json", "--quiet"]) == 0  # fmt: skip

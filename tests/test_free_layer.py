@@ -215,10 +215,14 @@ def _material_layer(supports="clamped-free", **layer):
 @pytest.mark.parametrize("supports", ["clamped-free", "pinned-pinned"])
 def test_material_free_layer_nonlinear_modes_galerkin_against_exact(supports):
     # The bundled sdll151 elastomer (a Young's modulus table, 1-1500 Hz) as a free layer: each mode
-    # with E*(omega_n) at its own frequency. Achieved: 1.8e-13 (eigenvalues), 3.5e-12 (loss factors)
-    # Galerkin (n = 20) against the exact NEP; bar 1e-6 as asked. The modulus is the table's at
-    # omega_n = sqrt(Re lambda_n) (to 6e-12 in both; bar 1e-9). Mode 1's loss factor differs from the
-    # nominal-modulus one by 1.2 % (clamped-free) and 0.4 % (pinned-pinned).
+    # with E*(omega_n) at its own frequency. Galerkin (n = 20) against the exact NEP, achieved: eigenvalues
+    # 2.1e-15 (clamped-free; 2.7e-11 at n = 16) and 1.8e-13 (pinned-pinned), loss factors 1.5e-14 and
+    # 3.5e-12; pinned-pinned the same at n = 16 and 24 (not the Ritz truncation: where the exact
+    # self-consistency iteration stops, well inside its 1e-10). Bars 10x the worst, 2e-12 and 4e-11 (were
+    # 1e-6). The modulus is the table's at
+    # omega_n = sqrt(Re lambda_n) (to 6e-12 in both; bar the documented self-consistency 1e-10 in omega,
+    # |d ln E / d ln omega| < 1 here). Mode 1's loss factor differs from the nominal-modulus one by 1.2 %
+    # (clamped-free) and 0.4 % (pinned-pinned).
     import warnings
 
     from acld_opt.analysis.modal import nonlinear_modes
@@ -232,9 +236,9 @@ def test_material_free_layer_nonlinear_modes_galerkin_against_exact(supports):
         for res in (gal, ref):
             assert res.converged.all()
             E = p.free_layer.modulus(np.sqrt(res.eigenvalues.real))
-            assert np.max(np.abs(res.core_modulus / E - 1)) < 1e-9
-    np.testing.assert_allclose(gal.eigenvalues, ref.eigenvalues, rtol=1e-6)
-    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=1e-6)
+            assert np.max(np.abs(res.core_modulus / E - 1)) < 1e-10  # achieved 6e-12
+    np.testing.assert_allclose(gal.eigenvalues, ref.eigenvalues, rtol=2e-12)  # achieved 1.8e-13
+    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=4e-11)  # achieved 3.5e-12
     # the modulus at the mode's own frequency is not the nominal one
     nominal = modal_analysis(build_model(p, 20), 1).loss_factors[0]
     assert abs(gal.loss_factors[0] / nominal - 1) > 1e-3

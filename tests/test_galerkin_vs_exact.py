@@ -50,6 +50,23 @@ PATCHES = {
     "patches-pinned-pinned": _patches("pinned-pinned", (0.01, 0.04, "free", "free"), (0.06, 0.09, "free", "free")),
     "patches-clamped-clamped": _patches("clamped-clamped", (0.0, 0.03, "clamped", "free"), (0.07, 0.1, "free", "tied")),
 }
+# A tip body on a patch beam (issue 23): Mt and a rotary inertia Jt large enough that the Jt term of the
+# kinetic energy moves every one of the first five modes far beyond the bar (checked below); the last
+# segment treated, its layer tied to the body, or bare (the exact solution's two kinds of end rows).
+TIP_MT, TIP_JT = 0.02, 3e-6  # [kg], [kg m^2] (the patched beam itself: 0.037 kg)
+TIP_BODY = {"patches-tip-body": ((0.0, 0.04, "clamped", "free"), (0.06, 0.1, "free", "tied")),
+            "patches-tip-body-bare-tip": ((0.0, 0.04, "clamped", "free"), (0.05, 0.08, "free", "free"))}
+for _name, _spans in TIP_BODY.items():
+    _tip = _patches("clamped-free", *_spans)
+    PATCHES[_name] = dataclasses.replace(_tip, beam=dataclasses.replace(_tip.beam, tip_mass=TIP_MT,
+                                                                        tip_rotary_inertia=TIP_JT))  # fmt: skip
+# Core and constraining layer of distinct densities (every other patch case has 8000 kg/m^3 in both,
+# where swapped densities cannot show): a polymer core under a piezoceramic layer.
+_dense = _patches("clamped-free", (0.0, 0.04, "clamped", "free"), (0.06, 0.1, "free", "free"))
+PATCHES["patches-distinct-densities"] = dataclasses.replace(_dense, patches=tuple(
+    dataclasses.replace(pa, core=dataclasses.replace(pa.core, density=1200.0),
+                        constraining_layer=dataclasses.replace(pa.constraining_layer, density=7600.0))
+    for pa in _dense.patches))  # fmt: skip
 CASES = {p.stem: load_problem(p) for p in sorted(PROBLEMS.glob("*.toml"))}
 CASES.update({name: base.replace(**change) for name, (base, change) in END_CONDITIONS.items()})
 CASES.update(PATCHES)
@@ -57,7 +74,7 @@ CASES.update(PATCHES)
 
 #: Per case, (frequencies, loss factors): max relative error of the first five modes at the default
 #: n_modes, as achieved (printed with pytest -s), and the bar, about 10x that. The errors are the
-#: Ritz truncation's (1e-10 .. 1e-8), far above round-off, so the bars do not depend on the BLAS.
+#: Ritz truncation's (1e-12 .. 1e-8), above round-off (<= 1.2e-13 here), so the bars do not depend on the BLAS.
 #: Bare beams have zero loss factors in both solutions (checked absolutely, 1e-12).
 ACHIEVED = {
     "plump_aluminium": (2.4e-10, 0.0),
@@ -69,10 +86,10 @@ ACHIEVED = {
     "cantilever-root-free-tip-free": (3.1e-9, 8.6e-9),
     "cantilever-root-clamped-tip-tied": (6.6e-9, 4.4e-8),
     "cantilever-root-free-tip-tied": (5.7e-9, 6.1e-8),
-    "pinned-pinned": (5.8e-9, 1.0e-8),
-    "clamped-clamped-root-clamped": (2.3e-10, 1.6e-9),
-    "clamped-clamped-tied": (3.9e-10, 1.6e-9),
-    "clamped-clamped-free-free": (2.3e-10, 1.6e-9),
+    "pinned-pinned": (4.4e-10, 2.0e-9),  # basis cut at the midspan load and sensor
+    "clamped-clamped-root-clamped": (3.8e-11, 1.7e-10),  # cut at midspan
+    "clamped-clamped-tied": (5.2e-12, 3.8e-11),  # cut at midspan
+    "clamped-clamped-free-free": (2.0e-11, 8.9e-11),  # cut at midspan
     "tip-mass-root-clamped-tip-free": (3.9e-10, 2.8e-9),
     "axial-inertia": (5.3e-9, 3.1e-9),
     "cantilever_two_patches": (7.3e-11, 8.2e-10),
@@ -81,6 +98,9 @@ ACHIEVED = {
     "patch-tied-at-tip": (1.4e-9, 1.3e-8),
     "patches-pinned-pinned": (1.1e-12, 1.5e-11),
     "patches-clamped-clamped": (7.5e-11, 1.8e-9),
+    "patches-tip-body": (1.6e-12, 6.4e-12),  # at the default n_modes 12 (n = 10: 5.2e-9, 3.2e-8; 16: 7e-16, 1.2e-13)
+    "patches-tip-body-bare-tip": (1.8e-12, 4.1e-11),  # n = 12 (10: 9.8e-9, 2.1e-7; 16: 3.9e-13, 1.7e-12)
+    "patches-distinct-densities": (4.3e-10, 3.0e-9),  # the densities swapped move the frequencies 8.6 %
 }
 
 
@@ -104,6 +124,25 @@ def test_first_five_modes_match_exact_at_default_n_modes(name):
     eta_bar = 10 * ACHIEVED[name][1]
     print(f"loss factors {eta_err:.1e} (bar {eta_bar:.0e})")
     assert eta_err < eta_bar
+
+
+@pytest.mark.parametrize("name", TIP_BODY)
+def test_the_tip_body_case_sees_the_rotary_inertia(name):
+    """The patch beams with a tip body test the Jt term only if Jt matters there: the Galerkin modes without
+    it (Jt = 0 in the same model) are off the exact ones by far more than the bar of the mode test.
+    Measured without Jt: frequencies 1.1 % .. 60 % off (tied: mode 2 at 423.7 Hz against 348.2 Hz), loss
+    factors 0.6 % .. 85 %; the least-moved mode by 1.2 % and 1.0 % with the bare tip segment."""
+    problem = CASES[name]
+    m = build_model(problem)
+    assert m.params["Jt"] == TIP_JT and m.params["Mt"] == TIP_MT
+    with_jt, without = modal_analysis(m, 5), modal_analysis(m.with_parameters(Jt=0.0), 5)
+    ref = exact.natural_frequencies(problem, 5)
+    f_bar, eta_bar = (10 * a for a in ACHIEVED[name])
+    assert np.max(np.abs(with_jt.frequencies_hz / ref.frequencies_hz - 1)) < f_bar
+    f_off = np.abs(without.frequencies_hz / ref.frequencies_hz - 1)
+    eta_off = np.abs(np.asarray(without.loss_factors) / ref.loss_factors - 1)
+    print(f"Jt dropped: frequencies off by {f_off.round(4)}, loss factors by {eta_off.round(4)}")
+    assert np.all(f_off > 1e6 * f_bar) and np.all(eta_off > 1e6 * eta_bar)  # every mode moves
 
 
 @pytest.mark.parametrize("name", ["thesis_table1", "cantilever-root-free-tip-tied", "pinned-pinned",

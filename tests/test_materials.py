@@ -124,8 +124,12 @@ def test_wlf_and_arrhenius_shift_against_a_hand_computation():
     assert T == pytest.approx(318.15, abs=1e-12)
     aT = 10 ** (-8.86 * 20.0 / (101.6 + 20.0))  # by hand: log10 a_T = -C1 (T - Tref) / (C2 + T - Tref)
     assert m.shift_factor(T) == pytest.approx(aT, rel=1e-13)
-    w = 2 * np.pi * 300.0
-    assert m.shear_modulus(w, T) == pytest.approx(complex(m.law.modulus(aT * w)), rel=1e-14)
+    # at 1 kHz the reduced frequency aT f = 34.9 Hz lies in the table's first interval (10 .. 100 Hz): the
+    # table's log interpolation by hand there, G' log-log and eta linear in log f (as the test above)
+    f = 1000.0
+    t = math.log10(aT * f / 10.0)
+    by_hand = 0.2e6 * 3.0**t * (1 + 1j * (0.6 + 0.3 * t))
+    assert m.shear_modulus(2 * np.pi * f, T) == pytest.approx(by_hand, rel=1e-13)  # achieved 1.1e-16
     arr = rd.read_modulus({**TABLE, "shift": {"law": "arrhenius", "activation_energy": "200 kJ/mol",
                                               "reference_temperature": "300 K"}})  # fmt: skip
     assert arr.shift_factor(310.0) == pytest.approx(math.exp(200e3 / 8.314462618 * (1 / 310 - 1 / 300)), rel=1e-13)
@@ -149,24 +153,141 @@ def test_a_constant_table_reproduces_the_constant_core():
     np.testing.assert_allclose(eb.eigenvalues, ea.eigenvalues, rtol=1e-12)
 
 
-@pytest.mark.parametrize("p", [ELASTOMER, DELTANE, problem(modulus=TABLE, density="1000 kg/m^3")],
-                         ids=["sdll151-table", "deltane-fractional", "inline-table"])  # fmt: skip
-def test_nonlinear_modes_galerkin_against_exact_and_self_consistent(p):
+NEP_CASES = {"sdll151-table": ELASTOMER, "deltane-fractional": DELTANE,
+             "inline-table": problem(modulus=TABLE, density="1000 kg/m^3")}
+NEP_N = 24  # Ritz functions per field
+
+
+@pytest.fixture(scope="module")
+def nep():
+    """name -> (problem, model, Galerkin modes, exact modes), each computed once for the tests below."""
+    cache = {}
+
+    def get(name):
+        if name not in cache:
+            p = NEP_CASES[name]
+            m = build_model(p, NEP_N)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the elastomer's table ends at 1500 Hz
+                cache[name] = (p, m, nonlinear_modes(m, 5), exact.natural_frequencies(p, 5))
+        return cache[name]
+
+    return get
+
+
+def _modulus_at(p, omega):
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the elastomer's table ends at 1500 Hz
-        gal = nonlinear_modes(build_model(p, 24), 5)
-        ref = exact.natural_frequencies(p, 5)
+        warnings.simplefilter("ignore")  # beyond a table: its end values
+        return p.core.material.shear_modulus(omega, p.core.temperature)
+
+
+@pytest.mark.parametrize("name", NEP_CASES)
+def test_nonlinear_modes_galerkin_against_exact_and_self_consistent(name, nep):
+    p, _, gal, ref = nep(name)
     assert gal.converged.all() and ref.converged.all()
     assert np.all(gal.iterations >= 1) and np.all(ref.iterations >= 1)
-    np.testing.assert_allclose(gal.eigenvalues, ref.eigenvalues, rtol=1e-6)
-    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=1e-6)
-    for res in (gal, ref):  # the modulus is the material's at the mode's own frequency omega = sqrt(Re lambda)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            G = p.core.material.shear_modulus(np.sqrt(res.eigenvalues.real), p.core.temperature)
-        assert np.max(np.abs(res.core_modulus / G - 1)) < 1e-10
+    # Two solvers of the same nonlinear eigenproblem. At 24 functions the Ritz truncation is below
+    # round-off: the difference does not converge in n (n = 20, 24, 28: eigenvalues 5e-14 .. 5.2e-13,
+    # loss factors 2.8e-13 .. 2.8e-12, noise of the eigen solves and of where each self-consistency
+    # iteration stops). Achieved at 24: eigenvalues 5.3e-14 / 3.0e-13 / 1.1e-13, loss factors
+    # 2.1e-12 / 2.8e-13 / 1.2e-12 (sdll151 / deltane / inline table). Bars 10x the worst.
+    np.testing.assert_allclose(gal.eigenvalues, ref.eigenvalues, rtol=3e-12)
+    np.testing.assert_allclose(gal.loss_factors, ref.loss_factors, rtol=3e-11)
     # the modal strain energy estimate: same sign and order as the complex-mode loss factor
     assert np.all(gal.mse_loss_factors > 0) and np.all(np.abs(gal.mse_loss_factors / gal.loss_factors - 1) < 0.6)
+
+
+def _log_slope(p, omega):
+    """|d ln G / d ln omega| of the material (central difference): a relative error d in omega moves G by
+    about this times d."""
+    h = 1e-6
+    return np.abs(np.log(_modulus_at(p, omega * (1 + h)) / _modulus_at(p, omega * (1 - h)))) / (2 * h)
+
+
+@pytest.mark.parametrize("name", NEP_CASES)
+def test_each_returned_mode_solves_the_nonlinear_eigenproblem(name, nep):
+    """What the solvers document (docs/materials.md, section 4), checked here from the model's matrices and
+    the material's law, not from the solvers' own residuals:
+
+    * the Galerkin eigenpair solves [K_ext + K_bend + (G(omega)/G2) K_shear - lambda M] q = 0 with G at
+      omega = sqrt(Re lambda): the residual, relative to the core's term |G/G2| ||K_shear q||, is below
+      the documented 1e-10 (a self-consistency error d in omega leaves |d ln G/d ln omega| d there, at
+      most 0.55e-10 with these laws; round-off of the residual itself <= 1.3e-11);
+    * each exact eigenvalue is an eigenvalue of the Galerkin pencil K(G) - lambda M at the constant
+      modulus G(sqrt(Re lambda)) (inverse iteration written out here, numpy solves);
+    * the returned core modulus is the material's at sqrt(Re lambda) to the documented self-consistency
+      1e-10 in omega: |G_returned / G - 1| <= 1e-10 |d ln G / d ln omega| (+ 1e-13 of round-off).
+    """
+    p, m, gal, ref = nep(name)
+    mats = m.matrices
+    assert not m.has_layer_loss
+    M, Ksh, K0, G2 = mats["M"], mats["K_shear"], mats["K_ext"] + mats["K_bend"], m.params["G2"]
+    # (1) the Galerkin residual
+    G = _modulus_at(p, np.sqrt(gal.eigenvalues.real))
+    worst = 0.0
+    for j in range(5):
+        q, lam, c = gal.shapes[:, j], gal.eigenvalues[j], G[j] / G2
+        r = (K0 + c * Ksh - lam * M) @ q
+        worst = max(worst, np.linalg.norm(r) / (abs(c) * np.linalg.norm(Ksh @ q)))
+    # (2) the exact eigenvalues in the Galerkin pencil at their own modulus: the distance d from the shift
+    # lambda_ex to the pencil's nearest eigenvalue by inverse iteration from a random vector (numpy solves
+    # of the whole pencil; d = x^T M x / x^T M y, y = (K - lambda_ex M)^-1 M x, once x has converged)
+    G_ref = _modulus_at(p, np.sqrt(ref.eigenvalues.real))
+    rng = np.random.default_rng(0)
+    off = 0.0
+    for j in range(5):
+        shifted = K0 + (G_ref[j] / G2) * Ksh - ref.eigenvalues[j] * M
+        x = rng.standard_normal(M.shape[0]) + 0j
+        for _ in range(4):
+            y = np.linalg.solve(shifted, M @ x)
+            d, x = (x @ M @ x) / (x @ M @ y), y / np.linalg.norm(y)
+        off = max(off, abs(d / ref.eigenvalues[j]))
+    print(f"{name}: Galerkin residual {worst:.1e} (bar 1e-10); exact eigenvalues in the pencil {off:.1e} (bar 2e-12)")
+    assert worst < 1e-10  # achieved 2.5e-12 / 1.4e-12 / 8.6e-12 (sdll151 / deltane / inline table)
+    assert off < 2e-12  # achieved 3.8e-14 / 7.3e-14 / 1.6e-13 (round-off at n = 24, as the solvers' difference)
+    # (3) the modulus at the mode's own frequency
+    for res, g in ((gal, G), (ref, G_ref)):
+        bar = 1e-10 * _log_slope(p, np.sqrt(res.eigenvalues.real)) + 1e-13
+        assert np.all(np.abs(res.core_modulus / g - 1) <= bar)  # achieved <= 1.6e-12 (where the slope is 0.3)
+
+
+# A fit at a temperature other than the reference (issue 23): the band [f1, f2] at T is fitted at the
+# reduced frequencies a_T f, so the fitted material at T follows the law at a_T omega over the band.
+WLF = {"C1": 8.86, "C2": 101.6, "Tref": 293.15}  # illustrative-deltane-wlf's shift (materials/*.toml)
+
+
+def _deltane_by_hand(omega):
+    """The fractional Zener law of deltane-350 (code_aster SDLV126): G0 = 1.4 MPa, Ginf = 0.54 GPa, tau =
+    0.52 us, alpha = 0.59."""
+    x = (1j * omega * 0.52e-6) ** 0.59
+    return (1.4e6 + 0.54e9 * x) / (1 + x)
+
+
+@pytest.mark.parametrize("celsius", [40.0, 0.0])
+def test_a_fit_at_another_temperature_follows_the_shifted_law(celsius):
+    """fit_material(illustrative-deltane-wlf, adf, 4 terms, 10 Hz..10 kHz, temperature=T): the fit points are
+    the band times a_T (WLF written out here: log10 a_T = -C1 (T - Tref) / (C2 + T - Tref)), and the
+    fitted material at T matches the law at a_T omega, written out, over the band as well as the fit
+    can (the bar is the fit's approximation error, not round-off: 4 ADF terms over three decades; a
+    converged fit reaches it on any build). With the shift inverted (the band divided by a_T) the miss
+    is 2.2 (storage, 40 degC) and 1.07 (loss factor, 0 degC)."""
+    from acld_opt.analysis.material_fit import fit_material
+
+    T = 273.15 + celsius
+    dT = T - WLF["Tref"]
+    a_T = 10.0 ** (-WLF["C1"] * dT / (WLF["C2"] + dT))  # 0.0349 at 40 degC, 148 at 0 degC
+    mat = rd.load_material("illustrative-deltane-wlf")
+    fit = fit_material(mat, "adf", 4, (10.0, 1e4), temperature=T)
+    assert fit.success, fit.message
+    assert fit.frequencies_hz[[0, -1]] == pytest.approx([10.0 * a_T, 1e4 * a_T], rel=1e-13)  # achieved 2e-16
+    f = np.logspace(1, 4, 61)
+    got = fit.to_material().shear_modulus(2 * np.pi * f, T)
+    want = _deltane_by_hand(2 * np.pi * f * a_T)
+    storage = np.max(np.abs(got.real / want.real - 1))
+    loss = np.max(np.abs(got.imag / got.real - want.imag / want.real))
+    print(f"{celsius} degC: a_T {a_T:.4g}; storage {storage:.2e}, loss factor {loss:.2e}")
+    bars = {40.0: (0.03, 0.025), 0.0: (0.045, 0.04)}[celsius]  # achieved 2.44e-2, 2.05e-2 / 3.85e-2, 3.56e-2
+    assert storage < bars[0] and loss < bars[1]
 
 
 def test_a_mode_that_does_not_converge_is_reported_as_such():

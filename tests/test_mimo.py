@@ -112,10 +112,26 @@ def test_decentralised_design_is_certified_by_the_lmi(plant, designs):
     dec, cert = designs["decentralised"], designs["certificates"]["decentralised"]
     assert dec.success, dec.status
     assert np.all(dec.K[~np.eye(2, dtype=bool)] == 0)  # patch k fed by sensor k only
-    decay = -np.max(np.linalg.eigvals(plant.A - plant.B @ dec.K @ plant.C).real)
+    from scipy.linalg import solve_continuous_lyapunov
+
+    A_cl = plant.A - plant.B @ dec.K @ plant.C  # numpy, here
+    n = A_cl.shape[0]
+
+    def hurwitz_by_lyapunov(a):
+        """A_cl + a I Hurwitz: (A_cl + a I)^T P + P (A_cl + a I) = -I (scipy) has P > 0 (inertia theorem)."""
+        P = solve_continuous_lyapunov((A_cl + a * np.eye(n)).T, -np.eye(n))
+        return bool(np.linalg.eigvalsh(0.5 * (P + P.T)).min() > 0)
+
+    decay = -np.max(np.linalg.eigvals(A_cl).real)
     assert dec.decay_rate == pytest.approx(decay, rel=1e-12)
+    # the design's decay rate (3.37 1/s) without eigenvalues: the Lyapunov test flips within 0.1 % of it
+    assert hurwitz_by_lyapunov(0.999 * dec.decay_rate) and not hurwitz_by_lyapunov(1.001 * dec.decay_rate)
     assert cert.certified and cert.min_eig_P > 0 and cert.max_eig_lmi < 0
-    assert cert.alpha == pytest.approx(0.5 * decay, rel=1e-12)
+    # What a certificate at alpha claims, A_cl + alpha I Hurwitz, checked without the certificate's rule for
+    # its default alpha: a margin inside the decay rate where the Lyapunov test holds; and the LMI's verdict
+    # brackets the decay rate: certified at 0.99 of it, refused at 1.01.
+    assert 0 < cert.alpha < decay and hurwitz_by_lyapunov(cert.alpha)
+    assert mimo.certify_design(plant, dec.K, 0.99 * decay).certified
     assert not mimo.certify_design(plant, dec.K, 1.01 * decay).certified  # more than the eigenvalues allow
 
 

@@ -146,9 +146,12 @@ def test_common_strain_is_the_sum_of_the_patch_strains_and_sensors_read_the_fiel
     assert C_w @ x == pytest.approx(float(m.field_rows("w", L)[0] @ q), rel=1e-12)
     assert C_m @ x == pytest.approx(float(m.field_rows("w", 0.085)[0] @ q), rel=1e-12)
     rates = p.replace(sensors=(Sensor("velocity", 0.07, "v"), Sensor("slope_rate", 0.07, "sr")))
-    ss2 = state_space(build_model(rates, m.n_modes), ("strain_1",))
-    assert ss2.output("v")[0] @ x == pytest.approx(float(m.field_rows("w", 0.07)[0] @ qd), rel=1e-12)
-    assert ss2.output("sr")[0] @ x == pytest.approx(float(m.field_rows("w", 0.07, 1)[0] @ qd), rel=1e-12)
+    m2 = build_model(rates, m.n_modes)  # a sensor inside patch 2 cuts the basis there: another model
+    ss2 = state_space(m2, ("strain_1",))
+    x = np.random.default_rng(1).normal(size=ss2.n_states)
+    qd = ss2.Vx @ x
+    assert ss2.output("v")[0] @ x == pytest.approx(float(m2.field_rows("w", 0.07)[0] @ qd), rel=1e-12)
+    assert ss2.output("sr")[0] @ x == pytest.approx(float(m2.field_rows("w", 0.07, 1)[0] @ qd), rel=1e-12)
 
 
 def test_patch_strain_does_work_only_through_its_own_layer():
@@ -245,7 +248,13 @@ def test_static_tip_deflection_per_patch_strain_three_ways(patch):
 
 def test_elongation_output_is_collocated_with_its_patch_strain():
     """b E1 h1 times the elongation row is the strain column: y_k = elongation_rate_k is the output
-    collocated with strain_k (the generalised force of a unit strain is b E1 h1 d(elongation)/dq)."""
+    collocated with strain_k (the generalised force of a unit strain is b E1 h1 d(elongation)/dq).
+
+    Its eps' term E: the massless, undamped axial field answers a strain at once, while w and the slip
+    (a state: the core's damping) cannot move in an instant. With w = s = 0, u1 = u3 and the axial force
+    N = K3 u3' + K1 (u3' - eps_k) on patch k (K3 u3' elsewhere) is constant, zero at the free tip; so u3'
+    = K1 eps_k / (K1 + K3) on patch k, 0 elsewhere, and a unit step of strain_k stretches patch k at
+    once by E_kk = K1 (end_k - start_k) / (K1 + K3) and the other patch not at all (K1 = E1 h1, K3 = E3 h3)."""
     p = load_problem("cantilever_two_patches")
     m = build_model(p, 8)
     ss = state_space(m, ("strain_1", "strain_2"))
@@ -256,7 +265,13 @@ def test_elongation_output_is_collocated_with_its_patch_strain():
         np.testing.assert_allclose(m.params["b"] * cl.youngs_modulus * cl.thickness * rq, col, rtol=0,
                                    atol=1e-12 * np.abs(col).max())
     _, _, E = ss.outputs(("elongation_rate_1", "elongation_rate_2"))
-    assert np.abs(E).max() > 0  # the condensed axial field answers the strain at once: y has an eps' term
+    K3 = p.base.youngs_modulus * p.base.thickness
+    K1 = [pa.constraining_layer.youngs_modulus * pa.constraining_layer.thickness for pa in p.patches]
+    ref = np.diag([k1 * (pa.end - pa.start) / (k1 + K3) for k1, pa in zip(K1, p.patches)])
+    assert ref[0, 0] == pytest.approx(3.9648e-3, rel=1e-4)  # 63e9 0.625e-3 x 0.03 / (63e9 0.625e-3 + 206.85e9 1.25e-3)
+    # Round-off (piecewise-linear u3 is in the basis): achieved 3.3e-16 of E_11 at n = 8 (6.6e-16 at 6 and
+    # 16); the condensed axial block has cond 34 (cond eps = 7e-15). Bar 1e-13.
+    np.testing.assert_allclose(E, ref, rtol=0, atol=1e-13 * ref.max())
     with pytest.raises(ValueError, match="elongation_k"):
         ss.output_rows("elongation_3")
 

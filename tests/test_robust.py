@@ -2,9 +2,10 @@
 --robust-g2) and the circle-criterion check of the saturated loop.
 
 References: the Deltane 350 fractional-Zener law and the WLF shift written out here; the h2 of each
-plant from scipy's Lyapunov solver on the closed loop built here; the circle criterion's frequency
-condition from a dense np.linalg.solve sweep of (jw I - A)^-1 b and, for a first-order loop, its
-closed form.
+plant from scipy's Lyapunov solver on the closed loop built here (and the worst case, decay rate and
+strain amplitude of the set from those plants, the minimax gain from a scalar search); the circle
+criterion's frequency condition from a dense np.linalg.solve sweep of (jw I - A)^-1 b and, for a
+first-order loop, its closed form; the KYP LMI's recheck against a forged solver answer.
 """
 
 from __future__ import annotations
@@ -164,30 +165,80 @@ def h2_reference(plant, K, r):
     return float(plant.b_d @ sla.solve_continuous_lyapunov(Acl.T, -Q) @ plant.b_d)
 
 
+def weight_reference(plant):
+    """The default r = (s / 10)^2, s = c_z (-A)^-1 b_u the static tip response to the strain (docs/design.md)."""
+    return float(plant.c_z @ np.linalg.solve(-plant.A, plant.b_u) / 10) ** 2
+
+
+def strain_reference(plant, K):
+    """|eps| at the design load: eps = -k x, x = (i w_d I - A + b k)^-1 b_d (numpy)."""
+    k = K @ plant.C_y
+    x = np.linalg.solve(1j * plant.omega_d * np.eye(plant.n) - plant.A + np.outer(plant.b_u, k), plant.b_d)
+    return float(abs(k @ x))
+
+
 def test_robust_design_over_temperature(tmp_path):
-    from acld_opt.control.objectives import DesignSettings, _weight, design_plant
+    """The robust design over 0 / 20 / 40 degC: every number of its summary against values computed
+    here, plant by plant: h2 by scipy's Lyapunov solver, the worst case as the max of those (robust and
+    nominal design), the decay rate the least over the plants (numpy eigenvalues), the strain amplitude
+    that of the worst plant (a numpy solve at the design frequency), and the gain against a scalar
+    minimax search of the same worst case."""
+    from scipy.optimize import minimize_scalar
+
+    from acld_opt.control.design import optimise_gains
+    from acld_opt.control.objectives import DesignSettings, design_plant
     from acld_opt.control.report import design_report
 
     p = load_problem(write(tmp_path, "t.toml", DELTANE + '\n[robust]\ntemperatures = ["0 degC", "40 degC"]\n'))
-    settings = DesignSettings()
-    rep = design_report(p, settings)
+    rep = design_report(p, DesignSettings())
+    st = rep.settings
     assert rep.succeeded and rep.certificate.certified
-    rows = rep.to_dict()["robust"]["plants"]
+    d = rep.to_dict()
+    rows = d["robust"]["plants"]
     assert [r["label"] for r in rows] == ["T = 0 degC", "nominal", "T = 40 degC"]
     assert all(r["certified"] and r["nominal_design_stable"] for r in rows)
     K = rep.solution.K
-    plants = [design_plant(q, settings) for q in (p.replace(**{"core.temperature": T}) for T in (273.15, 293.15, 313.15))]
-    for pl, r in zip(plants, rows):
-        ref = h2_reference(pl, K, _weight(pl, settings))
-        assert r["h2"] == pytest.approx(ref, rel=1e-8)  # achieved ~1e-12
-    worst_robust = max(r["h2"] for r in rows)
-    worst_nominal = max(r["nominal_design_h2"] for r in rows)
-    assert rep.solution.objective == pytest.approx(worst_robust, rel=1e-9)
+    plants = [design_plant(q, st) for q in (p.replace(**{"core.temperature": T}) for T in (273.15, 293.15, 313.15))]
+    r = [weight_reference(pl) for pl in plants]
+    h2 = np.array([h2_reference(pl, K, ri) for pl, ri in zip(plants, r)])
+    # The nominal design: the nominal plant's own optimum (its location checked below by a scalar search).
+    K_nom = optimise_gains(plants[1], st).K
+    h2_nom = np.array([h2_reference(pl, K_nom, ri) for pl, ri in zip(plants, r)])
+    err = max(abs(row["h2"] / h - 1) for row, h in zip(rows, h2))
+    err_nom = max(abs(row["nominal_design_h2"] / h - 1) for row, h in zip(rows, h2_nom))
+    # The same Lyapunov equation through scipy in the code and here: round-off only (1e-12, tests/README.md).
+    assert err < 1e-12 and err_nom < 1e-12  # achieved 0 and 0
+    assert [row["decay_rate"] for row in rows] == pytest.approx(
+        [-np.max(np.linalg.eigvals(pl.A - np.outer(pl.b_u, K @ pl.C_y)).real) for pl in plants], rel=1e-12)  # achieved 0
+    # The summary: the worst (largest) h2 of each design over the set; the robust solution's value, decay
+    # rate (the least over the set) and strain amplitude (the largest over the set)
+    worst = int(np.argmax(h2))
+    assert worst == 0  # the 0 degC core (docs/design.md): not the nominal plant, so best and worst differ
+    assert d["robust"]["worst_h2_robust_design"] == pytest.approx(h2.max(), rel=1e-12)  # achieved 0
+    assert d["robust"]["worst_h2_nominal_design"] == pytest.approx(h2_nom.max(), rel=1e-12)  # achieved 0
+    assert rep.solution.objective == pytest.approx(h2.max(), rel=1e-12)  # achieved 0
+    decays = [-np.max(np.linalg.eigvals(pl.A - np.outer(pl.b_u, K @ pl.C_y)).real) for pl in plants]
+    assert d["decay_rate"] == pytest.approx(min(decays), rel=1e-12)  # achieved 0
+    strains = [strain_reference(pl, K) for pl in plants]
+    assert abs(strains[0] / strains[2] - 1) > 1e-3  # the plants' strains differ: the largest one is a choice
+    assert d["strain_amplitude"] == pytest.approx(max(strains), rel=1e-12)  # achieved 2.2e-16 (one 8-state solve each way)
+    # The minimax by a scalar search of max_i h2_i(K) (Brent, bounded): the design is no worse than its
+    # minimum to the NLP's stopping tolerance (IPOPT tol 1e-10 on the scaled problem: bar 1e-9), and the
+    # gains agree to the square root of that (an optimum's location on a flat objective: 1e-5).
+    search = minimize_scalar(lambda g: max(h2_reference(pl, np.array([g]), ri) for pl, ri in zip(plants, r)),
+                             bounds=sorted((0.5 * K[0], 1.5 * K[0])), method="bounded", options={"xatol": 1e-12 * abs(K[0])})  # fmt: skip
+    assert h2.max() <= search.fun * (1 + 1e-9)  # achieved 1.5e-13
+    assert K[0] == pytest.approx(search.x, rel=1e-5)  # achieved 8.9e-8
+    nom_search = minimize_scalar(lambda g: h2_reference(plants[1], np.array([g]), r[1]), bounds=sorted((0.5 * K_nom[0], 1.5 * K_nom[0])),
+                                 method="bounded", options={"xatol": 1e-12 * abs(K_nom[0])})  # fmt: skip
+    assert K_nom[0] == pytest.approx(nom_search.x, rel=1e-5)  # achieved 5.6e-9
     # the nominal design is a feasible point of the minimax: the robust design can only be better on the set
-    assert worst_robust <= worst_nominal * (1 + 1e-9)
+    assert h2.max() <= h2_nom.max() * (1 + 1e-9)
     # and the nominal design is the optimum of the nominal plant: the robust one pays there
-    assert rows[1]["nominal_design_h2"] <= rows[1]["h2"] * (1 + 1e-9)
-    print(f"robust over 0/20/40 degC: worst {worst_robust:.6g} vs nominal design {worst_nominal:.6g}; K {K}, {settings.n_modes} -> {rep.settings.n_modes} modes")
+    assert h2_nom[1] <= h2[1] * (1 + 1e-9)
+    print(f"robust over 0/20/40 degC: worst {h2.max():.9g} vs nominal design {h2_nom.max():.9g}; K {K}, nominal {K_nom};"
+          f" h2 {err:.1e}, nominal design h2 {err_nom:.1e}; strain {abs(d['strain_amplitude'] / max(strains) - 1):.1e};"
+          f" search: worst {h2.max() / search.fun - 1:.1e}, K {K[0] / search.x - 1:.1e}, nominal K {K_nom[0] / nom_search.x - 1:.1e}")
 
 
 # ---------------------------------------------------------------------------------
@@ -241,6 +292,37 @@ def test_circle_criterion_oscillator_stable_but_not_certified():
     assert circle_criterion(unstable, b, small).verdict == "does not apply"
 
 
+def test_circle_criterion_refuses_a_forged_kyp_certificate(monkeypatch):
+    """The KYP LMI's answer is rechecked by eigenvalues: a solver that claims "optimal" (cvxpy's solve
+    monkeypatched) with a (P, tau) whose KYP matrix is not negative definite must not make the verdict
+    "holds". L = 5/(s + 3) (Re(1 + L) > 0 everywhere, the sweep alone cannot certify): in the LMI's
+    time-scaled coordinates (A/3, b/3) the KYP matrix [[-2P, P/3 - 5 tau], [., -2 tau]] is negative
+    definite at P = 1, tau = 1/15 and not at tau = 1 (eigenvalue 2.67), nor at P = -1."""
+    import cvxpy as cp
+
+    from acld_opt.control.report import circle_criterion
+
+    A, b, k = np.array([[-3.0]]), np.array([1.0]), np.array([5.0])
+
+    def forged(P, tau):
+        def solve(self, *args, **kwargs):
+            for var in self.variables():
+                var.value = np.array([[P]]) if var.shape == (1, 1) else tau
+            self._status = "optimal"
+            return 0.0
+
+        return solve
+
+    for P, tau in ((1.0, 1 / 15), (1.0, 1.0), (-1.0, 1 / 15)):
+        M = np.array([[-2 * P, P / 3 - 5 * tau], [P / 3 - 5 * tau, -2 * tau]])
+        honest = np.linalg.eigvalsh(M).max() < 0 and P > 0 and tau > 0
+        monkeypatch.setattr(cp.Problem, "solve", forged(P, tau))
+        c = circle_criterion(A, b, k)
+        assert 1 < c.min_real < 1 + 15 / 9  # Re(1 + L) = 1 + 15/(9 + w^2): the sweep finds it positive
+        assert c.verdict == ("holds" if honest else "undecided"), (P, tau, c)
+        assert (c.lmi_max_eig < 0) == honest
+
+
 @pytest.fixture(scope="module")
 def thesis_plant():
     from acld_opt.control.objectives import DesignSettings, design_plant
@@ -277,7 +359,19 @@ def test_saturated_loop_check_in_the_design_report():
     rep = design_report(p, DesignSettings())
     sat = rep.to_dict()["actuator_limit"]["saturated_loop"]
     print(sat)
-    assert sat["circle_criterion"]["verdict"] in ("holds", "does not hold")
+    # The verdict decided here: the criterion applies (the open loop is Hurwitz, numpy eigenvalues) and holds
+    # iff Re(1 + L(jw)) > 0 at every w, L = K C_y (jw I - A)^-1 b_u, by the dense sweep of linear solves.
+    pl, K = rep.plant, rep.solution.K
+    k = K @ pl.C_y
+    assert np.max(np.linalg.eigvals(pl.A).real) < 0
+    ref, at = dense_min_real(pl.A, pl.b_u, k)
+    assert abs(ref) > 1e-3  # not a marginal case: the decision cannot turn on round-off
+    c = sat["circle_criterion"]
+    print(f"saturated loop: min Re(1 + L) {c['min_real']:.9g} at {c['at_frequency']:.6g} rad/s, dense {ref:.9g} at {at:.6g}")
+    assert c["verdict"] == ("holds" if ref > 0 else "does not hold") == "does not hold"  # min Re(1 + L) = -2.311
+    assert c["min_real"] == pytest.approx(ref, rel=1e-12)  # the refined minimum against the dense one (achieved 2.3e-14)
+    # the gains may be scaled by s < 1 / max(-Re L) before Re(1 + s L) reaches 0
+    assert c["gain_scale_limit"] == pytest.approx(1 / (1 - ref), rel=1e-12)  # achieved 1.6e-14
     assert sat["simulated_decays"] and sat["simulated_state_ratio"] < 1e-6
     assert sat["simulated_saturated_fraction"] > 0  # the run did saturate
     assert "saturated loop" in rep.text()

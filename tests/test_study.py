@@ -151,8 +151,9 @@ def test_a_killed_study_resumes_to_the_same_file(tmp_path):
     assert set(resumed.column("critical_gain_type")) <= {"flutter", "divergence", "stable"}
 
 
-def test_an_interrupt_keeps_the_finished_chunks(tmp_path, monkeypatch):
-    """Ctrl-C (KeyboardInterrupt) after two chunks: they stay, the next run does the rest only."""
+def interrupt_after_two_chunks(tmp_path, monkeypatch):
+    """The SMALL study run until Ctrl-C (KeyboardInterrupt) as its third chunk starts: (study path,
+    the real chunk evaluator, the list of chunk indices it was called with)."""
     from acld_opt.study import evaluate as ev
     from acld_opt.study import run as runmod
 
@@ -168,11 +169,90 @@ def test_an_interrupt_keeps_the_finished_chunks(tmp_path, monkeypatch):
     monkeypatch.setattr(runmod, "evaluate_chunk", interrupted)
     with pytest.raises(KeyboardInterrupt):
         run_study(path, quiet=True)
+    return path, real, calls
+
+
+def test_an_interrupt_keeps_the_finished_chunks(tmp_path, monkeypatch):
+    """Ctrl-C (KeyboardInterrupt) after two chunks: they stay, the next run does the rest only."""
+    from acld_opt.study import run as runmod
+
+    path, real, calls = interrupt_after_two_chunks(tmp_path, monkeypatch)
     assert sorted(p.name for p in (tmp_path / "s.parts").glob("chunk-*")) == ["chunk-000000.parquet", "chunk-000001.parquet"]
     calls.clear()
     monkeypatch.setattr(runmod, "evaluate_chunk", lambda *a: (calls.append(a[1]), real(*a))[1])
     res = run_study(path, quiet=True)
     assert calls == list(range(2, 8)) and res.n_cases == 36
+
+
+def test_a_resume_reads_which_chunks_finished_not_how_many(tmp_path, monkeypatch):
+    """A parallel run interrupted leaves the chunks its workers happened to finish, not a prefix: here
+    chunks 2, 0 and 5 (written by the study's own writer, as Dask's as_completed would hand them over),
+    then Ctrl-C. The resume evaluates exactly the missing chunks (1, 3, 4, 6, 7) and gives the file a
+    fresh serial run gives, byte for byte."""
+    from acld_opt.study import run as runmod
+
+    path = write_study(tmp_path, SMALL)
+    run_study(path, output=tmp_path / "fresh.parquet", quiet=True)
+    study = load_study(path)
+    assert study.n_chunks == 8
+
+    def out_of_order(study, todo):
+        assert todo == list(range(8))
+        plan = runmod.plan_of(study)
+        for index in (2, 0, 5):
+            yield runmod.evaluate_chunk(plan, index, study.chunk(index))
+        raise KeyboardInterrupt
+
+    real_serial, real_chunk, calls = runmod._serial, runmod.evaluate_chunk, []
+    monkeypatch.setattr(runmod, "_serial", out_of_order)
+    with pytest.raises(KeyboardInterrupt):
+        run_study(path, quiet=True)
+    parts = tmp_path / "s.parts"
+    assert sorted(p.name for p in parts.glob("chunk-*")) == [f"chunk-{i:06d}.parquet" for i in (0, 2, 5)]
+    assert not (tmp_path / "s.parquet").exists()
+    monkeypatch.setattr(runmod, "_serial", real_serial)
+    monkeypatch.setattr(runmod, "evaluate_chunk", lambda *a: (calls.append(a[1]), real_chunk(*a))[1])
+    res = run_study(path, quiet=True)
+    assert calls == [1, 3, 4, 6, 7]
+    assert res.n_cases == 36 and res.column("case").tolist() == list(range(36)) and not parts.exists()
+    assert (tmp_path / "s.parquet").read_bytes() == (tmp_path / "fresh.parquet").read_bytes()
+
+
+def test_a_changed_case_list_or_n_modes_is_another_study(tmp_path, monkeypatch):
+    """The study hash covers the case list and n_modes: with the chunks of an interrupted run (or the
+    finished file) there, a study with one case value changed, with two values swapped, or with another
+    n_modes is refused and nothing is touched: a resume never mixes cases of two studies."""
+    from acld_opt.study import run as runmod
+
+    path, real, calls = interrupt_after_two_chunks(tmp_path, monkeypatch)
+    monkeypatch.setattr(runmod, "evaluate_chunk", real)
+    parts = tmp_path / "s.parts"
+    before = {p.name: p.read_bytes() for p in parts.glob("chunk-*")}
+    assert sorted(before) == ["chunk-000000.parquet", "chunk-000001.parquet"]
+    base = load_study(path)
+    # chunk 0 holds cases 0..4: the thinnest core at every G2 but the last (the last parameter runs fastest)
+    variants = {
+        "a case value": SMALL.replace('"3 MPa"', '"4 MPa"'),
+        "two values swapped": SMALL.replace('"0.1 MPa", "0.35 MPa"', '"0.35 MPa", "0.1 MPa"'),
+        "n_modes": SMALL.replace("n_modes = 8", "n_modes = 10"),
+    }
+    for what, body in variants.items():
+        other = write_study(tmp_path, body.replace("chunk_size = 5", 'chunk_size = 5\noutput = "s.parquet"'), "other.toml")
+        o = load_study(other)
+        assert o.hash != base.hash and o.n_chunks == base.n_chunks, what
+        if what != "n_modes":
+            assert o.cases != base.cases and o.cases[:5] != base.cases[:5], what
+        with pytest.raises(ProblemError, match="holds chunks of another study"):
+            run_study(other, quiet=True)
+        assert {p.name: p.read_bytes() for p in parts.glob("chunk-*")} == before, what
+        assert not (tmp_path / "s.parquet").exists()
+    run_study(path, quiet=True)  # the study itself resumes
+    done = (tmp_path / "s.parquet").read_bytes()
+    for what, body in variants.items():
+        other = write_study(tmp_path, body.replace("chunk_size = 5", 'chunk_size = 5\noutput = "s.parquet"'), "other.toml")
+        with pytest.raises(ProblemError, match="holds the results of another study"):
+            run_study(other, quiet=True)
+        assert (tmp_path / "s.parquet").read_bytes() == done, what
 
 
 def test_invalid_cases_are_recorded_and_the_study_goes_on(tmp_path):

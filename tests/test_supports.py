@@ -132,15 +132,14 @@ def test_point_force_at_the_tip_is_the_tip_force():
     "supports, closed", [("pinned-pinned", L**3 / (48 * EI)), ("clamped-clamped", L**3 / (192 * EI))]
 )
 def test_galerkin_midspan_point_load_converges_to_closed_form(supports, closed):
-    """The Ritz polynomials resolve the kink of w'' under a point load only
-    algebraically (error ~ n^-3): ~2e-4 at the converged n, < 5e-5 at n = 40."""
+    """The basis is cut at the load (docs/model.md, "Point loads and sensors"), so the kink of w''
+    under it is resolved: the cubic static deflection line to round-off at the converged n and at
+    n = 40 (with one polynomial over the span it converged only algebraically, 2e-4 at the converged n)."""
     p = bare(supports)
-    errs = []
     for n in (None, 40):
         m = build_model(p, n)
         q = np.linalg.solve(m.stiffness, m.input_matrix(("point_force",))[:, 0])
-        errs.append(abs((m.field_rows("w", L / 2) @ q)[0] / closed - 1))
-    assert errs[0] < 1e-3 and errs[1] < 5e-5 and errs[1] < errs[0]
+        assert abs((m.field_rows("w", L / 2) @ q)[0] / closed - 1) < 1e-12  # achieved <= 6.9e-15
 
 
 # ---------------------------------------------------------------------------

@@ -49,15 +49,18 @@ def deltane_fits():
 # --------------------------------------------------------------------------
 # fitting
 # --------------------------------------------------------------------------
+# The fits are least-squares runs (scipy least_squares, xtol = ftol = gtol = 1e-12 on log-parameters of
+# norm ~20): a zero-residual fit is held to its stopping rule, a last step of up to ~2e-11, not to the
+# round-off it reaches (Gauss-Newton converges quadratically there); bars 1e-10.
 def test_fit_recovers_a_synthetic_ghm():
     fit = fit_material(SYNTHETIC, "ghm", 2, (1.0, 1e5))
     law = fit.law
     for got, want in ((law.static_modulus, SYNTHETIC.static_modulus), (law.alpha, SYNTHETIC.alpha),
                       (law.zeta, SYNTHETIC.zeta), (law.frequency, SYNTHETIC.frequency)):  # fmt: skip
-        assert np.max(np.abs(np.asarray(got) / np.asarray(want) - 1)) < 1e-6  # achieved ~1e-13
+        assert np.max(np.abs(np.asarray(got) / np.asarray(want) - 1)) < 1e-10  # achieved 1.1e-16 .. 5.6e-16
     w = 2 * math.pi * np.logspace(-3, 6, 200)
-    assert np.max(np.abs(law.modulus(w) / SYNTHETIC.modulus(w) - 1)) < 1e-6
-    assert fit.storage_error < 1e-6 and fit.loss_factor_error < 1e-6
+    assert np.max(np.abs(law.modulus(w) / SYNTHETIC.modulus(w) - 1)) < 1e-10  # achieved 9.5e-16
+    assert fit.storage_error < 1e-10 and fit.loss_factor_error < 1e-10  # achieved 7.8e-16, 8.9e-16
 
 
 def test_fit_recovers_a_synthetic_adf_as_adf_and_prony():
@@ -65,7 +68,7 @@ def test_fit_recovers_a_synthetic_adf_as_adf_and_prony():
     for model in ("adf", "prony"):
         fit = fit_material(adf, model, 2, (1.0, 1e5))
         w = 2 * math.pi * np.logspace(-3, 6, 200)
-        assert np.max(np.abs(fit.law.modulus(w) / adf.modulus(w) - 1)) < 1e-6, model
+        assert np.max(np.abs(fit.law.modulus(w) / adf.modulus(w) - 1)) < 1e-10, model  # achieved 6.7e-16, 6.9e-16
 
 
 @pytest.mark.parametrize("name,band", [("deltane-350", (10.0, 1e4)), ("sdll151-elastomer", (1.0, 1500.0))])
@@ -121,11 +124,11 @@ def test_fit_plot_returns_axes(deltane_fits):
 def test_internal_core_is_the_law_with_quantity_and_shift():
     w = 2 * math.pi * np.logspace(-2, 5, 50)
     for law in (SYNTHETIC, mt.ADF(2e5, (4.0, 30.0), (300.0, 2e4)), mt.Prony(1e5, (3e5, 2e6), (1e-3, 1e-5))):
-        assert np.max(np.abs(internal_core(law).modulus(w) / law.modulus(w) - 1)) < 1e-13
+        assert np.max(np.abs(internal_core(law).modulus(w) / law.modulus(w) - 1)) < 1e-13  # achieved 3.1e-15 .. 6.9e-15
     mat = mt.Material("x", SYNTHETIC, quantity="young", poisson_ratio=0.45,
                       shift=mt.WLF(8.86, 101.6, 298.15), source="test")  # fmt: skip
     ic = internal_core(mat, temperature=310.0)
-    assert np.max(np.abs(ic.modulus(w) / mat.shear_modulus(w, 310.0) - 1)) < 1e-12
+    assert np.max(np.abs(ic.modulus(w) / mat.shear_modulus(w, 310.0) - 1)) < 5e-14  # achieved 3.1e-15
     with pytest.raises(ProblemError, match="fit one first"):
         internal_core(rd.load_material("deltane-350"))
 
@@ -141,7 +144,9 @@ def test_augmented_state_space_equals_the_direct_response(deltane_model, deltane
     w = 2 * math.pi * np.concatenate([np.logspace(0, 4, 40), [0.0]])
     H_ss = frequency_response(ss, w)
     H_direct = direct_response(deltane_model, w, fit, inputs)
-    assert np.max(np.abs(H_ss - H_direct) / np.abs(H_direct)) < 1e-8  # achieved ~1e-12
+    # achieved 1.7e-13 (ghm), 5.3e-13 (adf, prony); the state-space solves' componentwise condition number
+    # sum |y| |i w - A| |x| / |c x| is <= 345 (7.7e-14); bar 5e-12
+    assert np.max(np.abs(H_ss - H_direct) / np.abs(H_direct)) < 5e-12
     assert np.linalg.eigvals(ss.A).real.max() < 0
 
 
@@ -153,7 +158,7 @@ def test_default_core_is_the_problems_ghm_material():
     w = 2 * math.pi * np.logspace(0, 4, 20)
     H = frequency_response(ss, w, "tip_displacement")
     ref = direct_response(model, w, p.core.material, ("point_force",))
-    assert np.max(np.abs(H / ref - 1)) < 1e-8
+    assert np.max(np.abs(H / ref - 1)) < 3e-12  # achieved 2.7e-13
     with pytest.raises(ProblemError, match="fit one first"):
         viscoelastic_state_space(build_model(problem(material="deltane-350"), 6), ("point_force",))
     with pytest.raises(ProblemError, match="no treatment"):
@@ -168,11 +173,13 @@ def test_simulator_and_python_control_run_the_augmented_model(deltane_model, del
     omega = 2 * math.pi * 30.0
     st = S.steady_state(plant, (), S.harmonic("tip_force", 1.0, omega))
     H = direct_response(deltane_model, [omega], deltane_fits["adf"], ("tip_force",))[0, 0]
-    assert abs(st.amplitudes["tip_displacement"] / abs(H) - 1) < 1e-8
+    # achieved 6.7e-16 and 1.2e-15 at this one frequency; the solves' condition (345 eps = 7.7e-14, above)
+    # sets the bars, 1e-12
+    assert abs(st.amplitudes["tip_displacement"] / abs(H) - 1) < 1e-12
     r = S.simulate(plant, (), S.step("tip_force", 1.0), t_end=0.05, dt=1e-4)
     assert r.stable and np.all(np.isfinite(r.outputs["tip_displacement"]))
     sys = ss.to_control(("tip_displacement",))
-    assert abs(complex(sys(1j * omega)) / H - 1) < 1e-8
+    assert abs(complex(sys(1j * omega)) / H - 1) < 1e-12
 
 
 # --------------------------------------------------------------------------
@@ -221,8 +228,14 @@ def _response(A, B, C, D, omega):
     return np.array([C @ np.linalg.solve(1j * w * np.eye(A.shape[0]) - A, B) + D for w in omega])
 
 
-@pytest.mark.parametrize("core", [{"modulus": ADF_CORE}, {"material": "deltane-350"}], ids=["adf2", "deltane"])
-def test_condensed_relaxation_modes_keep_the_band_and_the_static_response(core):
+#: Bars on the condensed model against the one that keeps every relaxation mode, of the peak, per output.
+KEEP_BARS = {"adf2": {"sensor_displacement": 1.5e-5, "sensor_velocity": 7e-5, "tip_slope_rate": 4e-4},
+             "deltane": {"sensor_displacement": 4e-5, "sensor_velocity": 5e-4, "tip_slope_rate": 1e-2}}  # fmt: skip
+
+
+@pytest.mark.parametrize("core_id,core", [("adf2", {"modulus": ADF_CORE}), ("deltane", {"material": "deltane-350"})],
+                         ids=["adf2", "deltane"])  # fmt: skip
+def test_condensed_relaxation_modes_keep_the_band_and_the_static_response(core_id, core):
     """The design model (4 modes, truncated) with the slow relaxation modes condensed against the
     full augmented model (linear solves on its A, no reduction) and against the reduction that keeps
     every relaxation mode: 1000 frequencies from omega_1/10 to omega_4 and omega = 0, both inputs."""
@@ -249,13 +262,14 @@ def test_condensed_relaxation_modes_keep_the_band_and_the_static_response(core):
               f" (of the peak); kept against full {np.max(np.abs(hk[1:] - full[1:]) / peak):.2e}")
         # against full: the truncated fast modes' error, as with the Kelvin-Voigt core (achieved 4.8e-4 / 7.8e-4,
         # 1.5e-2 / 2.1e-2, 2.8e-2 / 0.29 of the peak for displacement, velocity, slope rate, adf2 / deltane);
-        # the condensation adds 1.6e-6 / 4e-6, 6.9e-6 / 4.9e-5, 3.8e-5 / 2.5e-3 of the peak
-        assert err_keep < 1e-2
+        # the condensation adds 1.5e-6 / 4e-6, 6.8e-6 / 4.9e-5, 3.8e-5 / 2.5e-3 of the peak (bars 10x;
+        # the deltane slope rate's 4x, as before)
+        assert err_keep < KEEP_BARS[core_id][name]
         if name == "sensor_displacement":
             assert err_full < 5e-3
             pointwise = np.abs(hc[1:] - hk[1:]) / np.maximum(np.abs(hk[1:]), 1e-3 * np.abs(hk[1:]).max(axis=0))
             assert pointwise.max() < 1e-2  # achieved 1.5e-3 (adf2), 3.4e-3 (deltane)
-            assert np.max(np.abs(hc[0] / hk[0] - 1)) < 1e-10  # static response: moment matched (achieved 4e-14)
+            assert np.max(np.abs(hc[0] / hk[0] - 1)) < 1e-13  # static response: moment matched (achieved 7.8e-16, 1.8e-15)
     # Under feedback (K = -20 1/m on w(L), near the h2 design's gain) the closed-loop first mode
     c_full = ss.output("sensor_displacement")[0]
     lam_full = np.linalg.eigvals(ss.A - np.outer(ss.B[:, 0], -20.0 * c_full))

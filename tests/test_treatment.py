@@ -245,3 +245,93 @@ def test_a_patch_at_the_tip_keeps_its_end_and_its_start_gradient_is_right(two):
     p, m = obj.point(x + [0, h], gradient=False), obj.point(x - [0, h], gradient=False)
     fd = (p.loss_factors[:3] - m.loss_factors[:3]) / (2 * h)
     assert np.max(np.abs(pt.loss_factor_gradient()[:3, 1] - fd)) <= 1e-5 * np.max(np.abs(fd))
+
+
+# ---------------------------------------------------------------------------------
+# Distinct densities: the core's and the constraining layer's (and the two patches') differ, so a
+# density taken from the wrong layer shows; the references are a hand sum b L (rho1 h1 + rho2 h2) per
+# patch and the exact transfer-matrix solution (acld_opt.physics.exact) of the patched problems
+# ---------------------------------------------------------------------------------
+DENSITIES = {1: (1200.0, 7600.0), 2: (950.0, 7800.0)}  # patch: (core, constraining layer) [kg/m^3]
+
+
+@pytest.fixture(scope="module")
+def dense():
+    import tomllib
+
+    from acld_opt.problem import problem_from_dict
+
+    d = tomllib.loads(Path(TWO).read_text(encoding="utf-8"))
+    for k, (core, layer) in DENSITIES.items():
+        d["patch"][k - 1]["core"]["density"] = f"{core} kg/m^3"
+        d["patch"][k - 1]["constraining_layer"]["density"] = f"{layer} kg/m^3"
+    return problem_from_dict(d)
+
+
+def hand_mass(problem) -> float:
+    """b sum_k (end_k - start_k) (rho2_k h2_k + rho1_k h1_k), the densities from DENSITIES."""
+    b = problem.beam.width
+    return sum(b * (pa.end - pa.start) * (DENSITIES[k][0] * pa.core.thickness + DENSITIES[k][1] * pa.constraining_layer.thickness)
+               for k, pa in enumerate(problem.patches, start=1))  # fmt: skip
+
+
+def test_mass_and_its_gradient_with_distinct_densities_against_a_hand_sum(dense):
+    """The treatment's mass, its gradient (written out per variable here: d/d length_k = b areal_k,
+    d/d h2_k = b length_k rho2_k, d/d h1_k = b length_k rho1_k, d/d start_k = 0 inside the span) and the
+    mass budget's cap on a slice's length axis, at a point off the start, against the hand sum."""
+    m0 = hand_mass(dense)
+    assert m0 == pytest.approx(0.025 * (0.03 * (1200 * 0.25e-3 + 7600 * 0.625e-3) + 0.03 * (950 * 0.25e-3 + 7800 * 0.625e-3)),
+                               rel=1e-14)  # fmt: skip
+    space = tr.design_space(dense, tr.TreatmentSettings())  # the budget: the start's mass
+    assert space.mass(space.x0) == pytest.approx(m0, rel=1e-14) and space.mass_budget == space.mass(space.x0)  # achieved 0
+    x = space.x0.copy()
+    for j, (k, q) in enumerate(space.variables):  # every variable moved by a different fraction
+        x[j] *= {"start": 0.96, "length": 1.05, "core": 1.3, "constraining": 0.8}[q] + 0.01 * k
+    assert space.feasible(x) and hand_mass(space.problem_at(x)) < 0.95 * m0
+    p = space.problem_at(x)
+    assert space.mass(x) == pytest.approx(hand_mass(p), rel=1e-14)  # achieved 0
+    b = dense.beam.width
+    want = []
+    for k, q in space.variables:
+        pa, (rho2, rho1) = p.patches[k - 1], DENSITIES[k]
+        length, h2, h1 = pa.end - pa.start, pa.core.thickness, pa.constraining_layer.thickness
+        want.append({"start": 0.0, "length": b * (rho2 * h2 + rho1 * h1), "core": b * length * rho2,
+                     "constraining": b * length * rho1}[q])  # fmt: skip
+    scale = np.abs(want).max()
+    assert np.max(np.abs(space.mass_gradient(x) - want)) <= 1e-14 * scale  # achieved 2.2e-18
+    # a slice's length axis ends where the budget is spent (patch 1: at 39 mm, the room to patch 2 is 53 mm)
+    (sl,) = [s for s in tr.grid_slices(space, lambda y: 0.0, x, 3, True) if s.patch == 1 and s.names[0] == "length"]
+    y = x.copy()
+    y[sl.axes[0]] = sl.u[-1]
+    assert hand_mass(space.problem_at(y)) == pytest.approx(space.mass_budget, rel=1e-13)  # achieved 0
+
+
+def test_treatment_with_distinct_densities_against_the_hand_sum_and_the_exact_solution(dense):
+    """A small passive design (patch lengths and core thicknesses, modes 1 and 2, the budget 1.2 x the
+    start's mass): every case's reported mass against the hand sum, the budget spent at the optimum
+    (longer patches damp more), and the reported frequencies and loss factors against the exact
+    solution of the start and of the optimal problem (and a fresh model of it)."""
+    from acld_opt.physics import exact
+
+    m0 = hand_mass(dense)
+    settings = tr.TreatmentSettings(vary=("length", "core"), modes=(1, 2), grid=3, mass_budget=1.2 * m0)
+    r = tr.design_treatment(dense, settings)
+    assert r.success, r.status
+    c = r.cases
+    assert c["start"]["mass"] == pytest.approx(m0, rel=1e-14)  # achieved 0
+    assert c["optimum"]["mass"] == pytest.approx(hand_mass(r.optimal_problem), rel=1e-14)  # achieved 0
+    full = 0.025 * 0.1 * (1200 * 0.25e-3 + 7600 * 0.625e-3)  # patch 1's layers over [0, L]
+    assert c["full_coverage"]["mass"] == pytest.approx(full, rel=1e-14) and c["bare_beam"]["mass"] == 0
+    # SLSQP holds the budget to its feasibility slack (1e-9 of the budget); achieved 4.7e-12
+    assert hand_mass(r.optimal_problem) == pytest.approx(1.2 * m0, rel=1e-9)
+    for name, problem, bars in (("start", dense, (5e-12, 2e-11)), ("optimum", r.optimal_problem, (5e-10, 2e-9))):
+        ref = exact.natural_frequencies(problem, 2)
+        df = np.max(np.abs(np.array(c[name]["frequencies_hz"]) / ref.frequencies_hz - 1))
+        de = np.max(np.abs(np.array(c[name]["loss_factors"]) / ref.loss_factors - 1))
+        print(f"{name}: against exact, frequencies {df:.1e}, loss factors {de:.1e}")
+        # start: achieved 7.5e-14, 9.9e-13 (the Ritz model at its converged n); optimum: 2.1e-11, 1.5e-10
+        # (the optimiser keeps the start's per-segment degrees at the moved ends: the truncation error there)
+        assert df < bars[0] and de < bars[1], (name, df, de)
+    fresh = build_model(r.optimal_problem, r.n_modes)
+    lam, _ = complex_modes(fresh.matrices["M"], fresh.complex_stiffness(), 2)
+    assert np.allclose(c["optimum"]["loss_factors"], lam.imag / lam.real, rtol=2e-9, atol=0)  # achieved 1.8e-10

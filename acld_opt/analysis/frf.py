@@ -9,10 +9,21 @@ few frequencies. A constant core uses its ``[core] model``: G2 (1 + i eta), or t
 G2 (1 + i eta omega/omega_ref). A core with a Young's modulus has its extension and bending in
 K_shear, so they take the same factor. A material free layer (``[free_layer] material``) has its
 K_free, built at the nominal Ef, scaled by E*(omega)/Ef in the same way.
+
+The point force and the sensor may sit anywhere: the model cuts its basis at every interior load and
+sensor point (docs/model.md, "Point loads and sensors"), so the receptance converges spectrally there
+too (within 6.3e-8 of the exact solution at the default ``n_modes``, between the first five modes, on
+every problem of tests/test_frf_points.py).
+
+The band the model resolves (:func:`resolved_band_hz`): up to its highest mode that moves by less than
+RESOLVED_TOL (1e-6, relative) when two Ritz functions per field are dropped, in an unbroken run from the
+first. Above it the Galerkin column is not converged (14-98 % off at 13-50 kHz on the default problem);
+``resolved`` flags each frequency, and the plot shades the rest.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,6 +32,20 @@ from ..physics.model import BeamModel, build_model
 from ..problem.schema import Problem, load_position, sensor_position
 
 OUTPUT_SIGNALS = ("tip_displacement", "sensor_displacement", "load_displacement")
+
+#: The accuracy a resolved mode has: dropping two functions per field moves it by less than this.
+RESOLVED_TOL = 1e-6
+
+
+def resolved_band_hz(model: BeamModel, tol: float = RESOLVED_TOL) -> float:
+    """Highest frequency [Hz] the model resolves: its highest undamped mode of the unbroken run, from the
+    first, of modes that move by less than ``tol`` (relative) when two functions per field are dropped
+    (nested basis; :func:`acld_opt.analysis.stability.converged_modes`). 0 when no mode is (or the model
+    has too few functions to judge)."""
+    from .stability import converged_modes
+
+    omega, count = converged_modes(model, step=2, tol=tol)
+    return float(omega[count - 1] / (2 * np.pi)) if count else 0.0
 
 
 @dataclass(frozen=True)
@@ -37,6 +62,9 @@ class FrequencyResponse:
     core_modulus : ndarray of complex
         G*(omega) [Pa] used at each frequency (empty for a bare beam).
     output_signal, input_position, output_position, n_modes, problem
+    resolved_band_hz : float
+        The highest frequency the model resolves (:func:`resolved_band_hz`); ``resolved`` flags each
+        frequency at or below it.
     """
 
     problem: str
@@ -49,6 +77,12 @@ class FrequencyResponse:
     input_position: float
     output_position: float
     n_modes: int
+    resolved_band_hz: float = math.inf
+
+    @property
+    def resolved(self) -> np.ndarray:
+        """True at the frequencies the model resolves (at or below ``resolved_band_hz``)."""
+        return self.frequencies_hz <= self.resolved_band_hz
 
     @property
     def magnitude(self) -> np.ndarray:
@@ -76,6 +110,11 @@ class FrequencyResponse:
             ax = ax[:, 0]
         axes = list(np.atleast_1d(ax))
         axes[0].semilogy(self.frequencies_hz, self.magnitude, label=label or "Galerkin (direct)")
+        if not self.resolved.all():  # shade what the model does not resolve, on every axes
+            for a in axes:
+                a.axvspan(max(self.resolved_band_hz, self.frequencies_hz[0]), self.frequencies_hz[-1], color="0.85",
+                          zorder=0, label=(f"not resolved (n_modes = {self.n_modes}): above"
+                                           f" {self.resolved_band_hz:.4g} Hz") if a is axes[0] else None)  # fmt: skip
         if self.reference_response.size:
             axes[0].semilogy(self.reference_frequencies_hz, np.abs(self.reference_response), "o", mfc="none",
                              label="exact")  # fmt: skip
@@ -92,6 +131,8 @@ class FrequencyResponse:
             "problem": self.problem, "output_signal": self.output_signal, "input": "point_force",
             "input_position_m": self.input_position, "output_position_m": self.output_position,
             "n_modes": self.n_modes, "frequencies_hz": self.frequencies_hz.tolist(),
+            "resolved_band_hz": self.resolved_band_hz if math.isfinite(self.resolved_band_hz) else None,
+            "resolved": self.resolved.tolist(),
             "response_m_per_n": [[float(h.real), float(h.imag)] for h in self.response],
             "core_modulus_pa": [[float(g.real), float(g.imag)] for g in self.core_modulus],
             "reference": {"frequencies_hz": self.reference_frequencies_hz.tolist(),
@@ -125,14 +166,17 @@ def _output_position(problem: Problem, signal: str) -> float:
     raise ValueError(f"output_signal: must be one of {', '.join(OUTPUT_SIGNALS)}, got {signal!r}")
 
 
-def frf_response(problem: Problem | BeamModel, frequencies_hz, *, output_signal: str = "tip_displacement",
+def frf_response(problem: Problem | BeamModel, frequencies_hz, *, output_signal: str | None = None,
                  n_modes: int | None = None, reference_points: int | None = 5,
                  reference_frequencies_hz=None) -> FrequencyResponse:
     """Receptance [m/N] at ``frequencies_hz`` (>= 0, increasing) by the direct method, with the exact
     solution at ``reference_points`` of them (evenly spread over the list; 0 or None: none) or at
-    ``reference_frequencies_hz`` (each must be one of ``frequencies_hz``)."""
+    ``reference_frequencies_hz`` (each must be one of ``frequencies_hz``). ``output_signal`` (one of
+    OUTPUT_SIGNALS) defaults to ``sensor_displacement``, the problem's sensor (the tip of a
+    clamped-free beam unless ``[beam] sensor_position`` says otherwise, midspan on the other supports)."""
     model = problem if isinstance(problem, BeamModel) else build_model(problem, n_modes)
     problem = model.problem
+    output_signal = "sensor_displacement" if output_signal is None else output_signal
     f = np.asarray(frequencies_hz, dtype=float).ravel()
     if f.size < 1 or not np.all(np.isfinite(f)) or np.any(f < 0) or np.any(np.diff(f) <= 0):
         raise ValueError("frequencies_hz: must be finite, >= 0 and strictly increasing")
@@ -184,4 +228,4 @@ def frf_response(problem: Problem | BeamModel, frequencies_hz, *, output_signal:
             kw = {"modulus": complex(G[k])} if problem.has_treatment else {}
         ref[i] = exact.harmonic_response(problem, float(w[k]), point_force=1.0, position=x_in, x=[x_out], **kw).w[0]
     return FrequencyResponse(problem.name, f, H, f[idx], ref, G, output_signal, float(x_in), float(x_out),
-                             model.n_modes)  # fmt: skip
+                             model.n_modes, resolved_band_hz(model))  # fmt: skip

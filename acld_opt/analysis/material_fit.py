@@ -1,6 +1,6 @@
 """Fitting an internal-variable law (GHM, ADF, Prony) to a core material over a frequency band.
 
-``fit_material(material, model="ghm", terms=4, band=(10, 1e4))`` samples the material's law (a table,
+``fit_material(material, model="adf", terms=4, band=(10, 1e4))`` samples the material's law (a table,
 a fractional Zener solid, or any law with ``modulus(omega)``) at log-spaced frequencies of the band
 (20 per decade, plus a table's rows inside it) and minimises
 
@@ -13,6 +13,17 @@ frequencies), so every coefficient stays > 0: each term then has G'' >= 0 at eve
 (GHM: zeta = 1), their amplitudes by non-negative linear least squares on the complex modulus; a few
 starts are tried and the best kept. ADF and Prony are the same law (Prony: G_inf = G0, g_k =
 G0 Delta_k, tau_k = 1/Omega_k). Details and accuracies: ``docs/materials.md``, section 8.
+
+Convergence: a fit has converged (``FitResult.success``) when ``least_squares`` stops on one of its
+tolerances (``ftol``, ``xtol`` or ``gtol``, each 1e-12; its status > 0) within ``MAX_NFEV`` evaluations;
+its residual is ``FitResult.cost`` (half the sum of squares above) and the max errors beside it. A fit
+stopped by ``MAX_NFEV`` has not converged (``acld-opt material fit`` exits 3 with the reason). The default
+law, ADF, converges on both bundled materials with 1 to 8 terms over their bands (deltane-350 10 Hz..10 kHz,
+1 Hz..100 kHz; sdll151-elastomer 1..1500 Hz; more terms than a short band supports may not: sdll151 over
+10..1000 Hz with 7 terms does not). GHM fits of them often do not
+(deltane-350 over 10 Hz..10 kHz with 2, 4 or 6 terms; sdll151-elastomer with 4): their terms drift
+towards overdamped ones, zeta growing (a GHM term with zeta -> infinity becomes an ADF term), and they
+stop at ``MAX_NFEV`` with about the ADF fit's error at twice its states.
 
 A material with a temperature shift is fitted at its reference temperature (``temperature=`` maps
 the band to reduced frequencies a_T f), in the quantity of its law (shear or Young's): the fitted
@@ -31,6 +42,8 @@ import numpy as np
 from ..problem import materials as mt
 
 FIT_MODELS = ("ghm", "adf", "prony")
+#: The law ``fit_material`` and ``acld-opt material fit`` fit unless told (converges on the bundled materials).
+DEFAULT_MODEL = "adf"
 POINTS_PER_DECADE = 20
 PASSIVITY_BAND_HZ = (1e-3, 1e6)
 ZETA0 = 0.6
@@ -54,7 +67,10 @@ class FitResult:
         (max |eta_fit - eta_data|) of each decade of the band.
     min_loss_factor : float
         min eta of the fit from 1e-3 Hz to 1e6 Hz (>= 0: passive).
+    cost : float
+        The residual: half the sum of squares of the log storage and loss-factor misfits.
     seconds, success, message
+        ``success``: the optimiser converged on a tolerance (module docstring); ``message``: its reason.
     """
 
     law: object
@@ -170,7 +186,7 @@ def _law_modulus(source, omega: np.ndarray) -> np.ndarray:
 
 def fit_material(
     material_or_modulus,
-    model: str = "ghm",
+    model: str = DEFAULT_MODEL,
     terms: int = 4,
     band=(10.0, 1e4),
     *,
@@ -191,13 +207,16 @@ def fit_material(
     if isinstance(source, str):
         from ..problem.reader import load_material
 
-        source = load_material(source)
+        source = load_material(source, where="material")
     material = source if isinstance(source, mt.Material) else None
     name = material.name if material is not None else type(source).__name__
     law = material.law if material is not None else source
     if isinstance(law, mt.Constant):
         raise ValueError(f"material {name!r}: a constant modulus needs no fit")  # noqa: TRY004 (a value, for the CLI)
-    a_t = material.shift_factor(temperature) if material is not None else 1.0
+    try:
+        a_t = material.shift_factor(temperature) if material is not None else 1.0
+    except mt.ProblemError as exc:  # beyond the shift law's reach (materials.MAX_LOG10_SHIFT): name the argument
+        raise mt.ProblemError(f"temperature: {exc}") from None
     f1, f2 = f1 * a_t, f2 * a_t  # the law's (reduced) frequencies
     t0 = time.perf_counter()
     n = max((math.ceil(points_per_decade * math.log10(f2 / f1))) + 1, 4 * terms + 2)

@@ -390,25 +390,32 @@ def optimise_compensator(plant, settings, progress=None) -> CompensatorSolution:
     starts = _starts(fam, plant, settings)
     if not starts:
         raise ValueError(f"law {settings.law!r}: no stabilising start on the parameter grid")
-    best, iterations = None, 0
+    from .design import _Ticker
+
+    best, iterations, limited = None, 0, None
     for i, p0 in enumerate(starts):
         left = None if settings.max_time is None else settings.max_time - (time.perf_counter() - t0)
-        if left is not None and left <= 0:
+        if left is not None and left <= 0 and best is not None:  # (the first start runs: it stops at once)
+            limited = f"start {i + 1} of {len(starts)} not run"
             break
         if progress is not None:
             progress(f"IPOPT start {i + 1}/{len(starts)} ({fam.law}, {fam.n_params} parameters,"
                      f" {plant.n + fam.order} loop states)")  # fmt: skip
-        sol = _solve(fam, plant, settings, p0, left)
+        tick = None if progress is None else _Ticker(progress, f"IPOPT start {i + 1}/{len(starts)}")
+        sol = _solve(fam, plant, settings, p0, left, tick)
         iterations += max(sol.iterations, 0)
         if best is None or (sol.success and (not best.success or sol.objective < best.objective)):
             best = sol
         if sol.status.startswith(TIME_LIMIT):
+            limited = f"in start {i + 1} of {len(starts)}"
             break
     best.solve_time, best.iterations = time.perf_counter() - t0, iterations
+    if limited and not best.success and not best.status.startswith(TIME_LIMIT):  # say the budget ran out
+        best.status = f"{TIME_LIMIT} ({settings.max_time:g} s wall, {limited}); best so far: {best.status}"
     return best
 
 
-def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
+def _solve(fam: Family, plant, settings, p0, max_time, progress=None) -> CompensatorSolution:
     """One IPOPT solve from ``p0``: the reduced space (:func:`_reduced_nlp`) for h2 from an alpha-stable
     start, else the Lyapunov-constrained NLP (:func:`_lyapunov_nlp`); then the checks."""
     from . import design
@@ -419,7 +426,7 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
     stable = bool(np.all(np.isfinite(A0)) and np.max(np.linalg.eigvals(A0).real) < -settings.alpha)
     reduced = settings.objective == "h2" and stable and design.REDUCED_SPACE
     opti, p, expand = (_reduced_nlp if reduced else _lyapunov_nlp)(fam, plant, settings, p0)
-    pv, stats, ok, elapsed = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=None, max_iter=2000,
+    pv, stats, ok, elapsed = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=progress, max_iter=2000,
                                          reduced=reduced)  # fmt: skip
     if reduced and needs_polish(stats, n_states=plant.n + fam.order):
         # The reduced-space objective is only as smooth as its Lyapunov solves (order:2 on Table 1: noise
@@ -427,7 +434,7 @@ def _solve(fam: Family, plant, settings, p0, max_time) -> CompensatorSolution:
         # The P-based NLP from that point resolves it (17 iterations there).
         first, iters = stats.get("return_status", "unknown"), int(stats.get("iter_count", 0))
         opti, p, expand = _lyapunov_nlp(fam, plant, settings, np.asarray(pv, dtype=float))
-        pv, stats, ok, more = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=None, max_iter=2000)
+        pv, stats, ok, more = solve_ipopt(opti, p, expand=expand, deadline=deadline, progress=progress, max_iter=2000)
         stats = {**stats, "iter_count": iters + int(stats.get("iter_count", 0)), "return_status": polished(first, stats)}
         elapsed += more
     elif reduced and stats.get("return_status") in design.STALLED and plant.strain_limit is None:

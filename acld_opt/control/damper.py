@@ -13,6 +13,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from .. import simulate as S
+from ..analysis.validity import DeflectionCheck, check_release, deflection_check
 from ..analysis.decay import (
     _interp_in_amplitude,
     decay_envelope,
@@ -210,6 +211,8 @@ class DamperResult:
         ``sampled``, ``exact`` (event location) or ``closed-form`` (Vc = 0).
     status : str
         The simulator's status.
+    linear_theory : DeflectionCheck
+        The largest tip deflection (the initial one) against small-deflection linear theory.
     extra : dict
         ``half_cycle_settling_time_s`` (the estimator's) and ``residual_amplitude``
         (max |y| over the last five periods of the run [units]: a stuck offset or a
@@ -240,6 +243,7 @@ class DamperResult:
     status: str = "completed"
     extra: dict = field(default_factory=dict)
     seed: dict = field(default_factory=dict)  # published figures to compare with (reproduce.plump)
+    linear_theory: DeflectionCheck | None = None  # the run's largest tip deflection beside the linear theory's reach
 
     def loss_factor_at(self, amplitude: float) -> float:
         """Equivalent loss factor at ``amplitude`` [units], interpolated in ln A (nan outside)."""
@@ -275,6 +279,7 @@ class DamperResult:
             "envelope": np.column_stack([self.envelope_t, self.envelope]).tolist(),
             "equivalent_loss_factor": np.column_stack([self.loss_amplitude, self.loss_factor]).tolist(),
             "seed": _jsonable(self.seed),
+            "linear_theory": None if self.linear_theory is None else self.linear_theory.to_dict(),
             **self.extra,
         }  # fmt: skip
 
@@ -449,7 +454,9 @@ def run_damper(problem, vc: float, *, mode: int = 1, sample_rate: float | None =
         (w_xt(L) as in eq 2.7) for higher modes, as in the experiment.
     tip_deflection : float, optional
         Initial tip deflection [m] (one of this and ``tip_angular_acceleration`` is needed;
-        :func:`acld_opt.reproduce.plump.run_damper` supplies the seed's).
+        :func:`acld_opt.reproduce.plump.run_damper` supplies the seed's); refused beyond the
+        reach of the linear model (:func:`acld_opt.analysis.validity.check_release`: 0.2 L), flagged
+        beyond 0.1 L (``DamperRun.linear_theory``).
     tip_angular_acceleration : float, optional
         Initial peak tip angular acceleration [rad/s^2] (seed 3.5: 56.5 and 127 for
         aluminium modes 2 and 3), converted by :func:`modal_tip_slope`.
@@ -479,6 +486,8 @@ def run_damper(problem, vc: float, *, mode: int = 1, sample_rate: float | None =
     if tip_deflection is not None and not (tip_deflection > 0 and math.isfinite(tip_deflection)):
         raise ValueError(f"tip_deflection: must be a finite deflection > 0 m, got {tip_deflection!r}")
     _check_bare(p)
+    if tip_deflection is not None:
+        check_release(p, tip_deflection, "tip_deflection")
     sensor, d0, acc0 = _defaults(p, mode, sensor, tip_deflection, tip_angular_acceleration)
     plant, modes, alpha = damper_plant(p, n_modes=n_modes, loss_factors=loss_factors, moment_constant=moment_constant)
     if not 1 <= mode <= modes.omega.size:
@@ -487,6 +496,11 @@ def run_damper(problem, vc: float, *, mode: int = 1, sample_rate: float | None =
     output, units = ("tip_displacement", "m") if d0 is not None else ("tip_slope", "rad")
     y0 = d0 if d0 is not None else modal_tip_slope(modes, mode, acc0)
     shape_out = modes.tip_displacement[k] if output == "tip_displacement" else modes.tip_slope[k]
+    # The free decay's largest tip deflection is its first: a release given as an angular
+    # acceleration is held to the same linear-theory rule through the mode's shape.
+    w0 = abs(y0) if output == "tip_displacement" else abs(y0 * modes.tip_displacement[k] / modes.tip_slope[k])
+    if d0 is None:
+        check_release(p, w0, "tip_angular_acceleration")
     est = half_cycle_envelope(modes.omega[k], shape_out, modes.tip_slope[k], alpha, vc, y0, modes.loss_factors[k],
                               settle_fraction=settle_fraction)  # fmt: skip
     period = 2 * math.pi / modes.omega[k]
@@ -494,7 +508,8 @@ def run_damper(problem, vc: float, *, mode: int = 1, sample_rate: float | None =
     common = dict(problem=p.name, vc=float(vc), mode=mode, sensor=sensor, output=output, units=units,
                   frequency_hz=float(modes.frequencies_hz[k]), moment_constant=alpha,
                   loss_factors=modes.loss_factors, initial_amplitude=abs(y0),
-                  settle_fraction=settle_fraction, seed=seed or {})  # fmt: skip
+                  settle_fraction=settle_fraction, seed=seed or {},
+                  linear_theory=deflection_check(p, w0, "initial tip deflection"))  # fmt: skip
     if vc == 0:
         return _passive_result(est, modes, k, label + "; closed form exp(-eta omega t / 2)", common, sample_rate)
     if t_end is None:

@@ -195,7 +195,8 @@ def optimise_robust(plants, settings: DesignSettings, progress=None) -> tuple[Ga
     space, each plant's Lyapunov equation and its adjoint solved by Bartels-Stewart per evaluation).
     ``plants[len(plants) // 2]`` is the nominal one (its gain units scale the NLP). Starts: the nominal
     plant's h2 optimum and the grid starts that stabilise every plant. Returns the solution (its K,
-    objective = the worst case; decay rate and strain of the worst plant) and, per plant, h2 and decay rate."""
+    objective = the worst case; the least decay rate and the largest strain amplitude over the set) and,
+    per plant, h2, decay rate and strain amplitude."""
     t0 = time.perf_counter()
     nominal = plants[len(plants) // 2]
     cands = starting_gains(nominal, settings)
@@ -231,14 +232,24 @@ def optimise_robust(plants, settings: DesignSettings, progress=None) -> tuple[Ga
         if best is None or (ok and (not best[1] or value < best[2])):
             best = (Kn, ok, value, status)
     Kn, ok, value, status = best
-    per = [{"g2_pa": float(pl.ss.model.problem.core.shear_modulus), "h2": float(objective_value(pl, Kn, settings)),
-            "decay_rate": float(-np.max(np.linalg.eigvals(pl.closed_loop(Kn)).real))} for pl in plants]  # fmt: skip
-    w = int(np.argmax([d["h2"] for d in per]))
-    res = _solution(plants[w], settings, Kn, ok, {"return_status": status, "iter_count": iterations},
-                    time.perf_counter() - t0)  # fmt: skip
-    res.objective, res.status, res.success = value, status, ok and res.success
+    sols = [_solution(pl, settings, Kn, ok, {"return_status": status, "iter_count": iterations},
+                      time.perf_counter() - t0) for pl in plants]  # fmt: skip
+    per = [{"g2_pa": _core_g2(pl.ss.model.problem), "h2": float(objective_value(pl, Kn, settings)),
+            "decay_rate": s.decay_rate, "strain_amplitude": s.strain_amplitude} for pl, s in zip(plants, sols)]  # fmt: skip
+    # The set's guarantees are its worst members': the largest h2 (the objective), the least decay
+    # rate and the largest strain (what the actuator must give on any plant; at a tie of the worst
+    # h2, the strain of one of the tied plants would be round-off's choice).
+    res = sols[int(np.argmax([d["h2"] for d in per]))]
+    res.objective, res.status, res.success = value, status, ok and all(s.success for s in sols)
     res.decay_rate = min(d["decay_rate"] for d in per)
+    res.strain_amplitude = max(d["strain_amplitude"] for d in per)
     return res, per
+
+
+def _core_g2(problem) -> float | None:
+    """G2 [Pa] of the problem's core (a [[patch]] problem: of its first patch's), for the robust table."""
+    core = problem.core if problem.core is not None else (problem.patches[0].core if problem.patches else None)
+    return None if core is None else float(core.shear_modulus)
 
 
 def _robust_nlp(plants, settings: DesignSettings, K0: np.ndarray, ref: float):

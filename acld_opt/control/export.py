@@ -45,8 +45,17 @@ class DesignFileError(ValueError):
     """A file that is not an ``acld-opt design`` result."""
 
 
-def load_design(path) -> dict:
-    """The design JSON written by ``acld-opt design --output FILE``; refuses anything else, naming the file."""
+#: The design-file format this acld-opt writes and reads (``"format_version"``).
+FORMAT_VERSION = 1
+
+
+def load_design(path, allow_failed: bool = False) -> dict:
+    """The design JSON written by ``acld-opt design --output FILE``, checked: anything else, an edited
+    file that no longer holds together (another format version, a problem text that is not a valid
+    problem, settings the design cannot take, a non-finite number anywhere, a controller that is not
+    the design's gains), is refused in one line naming the file and the key. A design that failed (its
+    ``"success"``, the report's verdict, is not true) is refused naming the reason, unless
+    ``allow_failed`` (``acld-opt export --allow-failed``)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -56,18 +65,113 @@ def load_design(path) -> dict:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise DesignFileError(f"{path}: not a design file (not JSON: {exc.msg} at line {exc.lineno})") from None
+    except RecursionError:
+        raise DesignFileError(f"{path}: not a design file (JSON nested too deeply)") from None
     if not isinstance(data, dict) or data.get("format") != "acld-opt design":
         raise DesignFileError(f"{path}: not a design file (no \"format\": \"acld-opt design\"; write one with"
                               " acld-opt design --output FILE)")  # fmt: skip
+    version = data.get("format_version")
+    if isinstance(version, bool) or version != FORMAT_VERSION:
+        raise DesignFileError(f"{path}: 'format_version' {_shown(version)}: this acld-opt reads design files of"
+                              f" version {FORMAT_VERSION} (write the design again: acld-opt design --output FILE)")
+    bad = _non_finite(data)
+    if bad is not None:
+        raise DesignFileError(f"{path}: {bad!r} is not a finite number (NaN or Infinity: the file was edited?"
+                              " acld-opt writes a non-finite value as null)")  # fmt: skip
     if data.get("controller") is None:
         raise DesignFileError(f"{path}: the design has no deployable controller (law {data.get('law')!r}: full-state"
                               " or strain-rate feedback acts on signals a sampled loop does not measure)")  # fmt: skip
     for key in ("settings", "problem_toml", "kept_frequencies_hz"):
         if data.get(key) is None:
             raise DesignFileError(f"{path}: the design file lacks {key!r} (written by an older acld-opt?)")
+    failure = design_failure(data)
+    if failure is not None and not allow_failed:
+        raise DesignFileError(f"{path}: the design did not succeed ({_short(failure)}); export refuses it"
+                              " (--allow-failed exports it anyway)")  # fmt: skip
+    _check_deployment(path, data)
     if is_gain_matrix(data):
         _check_gain_matrix_file(path, data)
     return data
+
+
+def design_failure(data: dict) -> str | None:
+    """Why the design of a design file failed (its verdict), None when it succeeded. Files written
+    before the verdict was one field had ``"design_succeeded"`` beside the solver's ``"success"``:
+    both must be true."""
+    if data.get("success") is True and data.get("design_succeeded", True) is True:
+        return None
+    why = data.get("failure") or data.get("status") or "no reason recorded"
+    return str(why)
+
+
+def _shown(value, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _short(text: str, limit: int = 300) -> str:
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _non_finite(value, where: str = ""):
+    """The key path (``controller.D[0][0]``) of the first non-finite number in ``value``, else None."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else (where or "the file")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            found = _non_finite(v, f"{where}.{k}" if where else str(k))
+            if found is not None:
+                return found
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            found = _non_finite(v, f"{where}[{i}]")
+            if found is not None:
+                return found
+    return None
+
+
+def _check_deployment(path, data: dict) -> None:
+    """What export rebuilds and deploys must hold together: the problem text is a valid problem, the
+    settings are the design's, the kept frequencies are positive, the controller's matrices have their
+    shapes, and a static controller is the design's gains (D = -K)."""
+    from .objectives import DesignSettings
+
+    if not isinstance(data["problem_toml"], str):
+        raise DesignFileError(f"{path}: 'problem_toml' must be the problem file's text")
+    design_problem(data, path)  # refuses, naming 'problem_toml' and the problem's key
+    st = data["settings"]
+    if not isinstance(st, dict):
+        raise DesignFileError(f"{path}: 'settings' must be a table of the design's settings")
+    if not is_gain_matrix(data):
+        try:
+            DesignSettings(**_settings_arguments(st))
+        except (TypeError, ValueError) as exc:
+            raise DesignFileError(f"{path}: 'settings': {_short(exc)}") from None
+    kept = data["kept_frequencies_hz"]
+    if not (isinstance(kept, list) and kept and all(isinstance(f, (int, float)) and not isinstance(f, bool)
+                                                  and f > 0 for f in kept)):  # fmt: skip
+        raise DesignFileError(f"{path}: 'kept_frequencies_hz' must be a non-empty list of frequencies > 0 Hz")
+    try:
+        cont = Controller.from_dict(data["controller"])
+    except (KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise DesignFileError(f"{path}: 'controller': not a controller ({_short(exc)})") from None
+    gains = data.get("gains")
+    if cont.order == 0 and not is_gain_matrix(data) and isinstance(gains, dict) and gains:
+        try:
+            K = np.array([float(gains[name]) for name in cont.outputs])
+        except (KeyError, TypeError, ValueError):
+            raise DesignFileError(f"{path}: 'gains' does not name the controller's outputs {list(cont.outputs)}") from None
+        if not np.allclose(cont.D.ravel(), -K, rtol=1e-12, atol=0):
+            raise DesignFileError(f"{path}: 'controller' D is not -K of 'gains' (the file was edited?); export"
+                                  " refuses it")  # fmt: skip
+
+
+def _settings_arguments(st: dict) -> dict:
+    st = dict(st)
+    if st.get("band") is not None:
+        st["band"] = tuple(st["band"])
+    return st
 
 
 def is_gain_matrix(data: dict) -> bool:
@@ -76,11 +180,7 @@ def is_gain_matrix(data: dict) -> bool:
 
 
 def _check_gain_matrix_file(path, data: dict) -> None:
-    """Refuse a gain-matrix file that failed, lacks K (or what rebuilds its models) or contradicts itself."""
-    if data.get("success") is not True:
-        why = data.get("failure") or data.get("status") or "no reason recorded"
-        raise DesignFileError(f"{path}: the gain-matrix design did not succeed (success {data.get('success')}: {why});"
-                              " export refuses it")  # fmt: skip
+    """Refuse a gain-matrix file that lacks K (or what rebuilds its models) or contradicts itself."""
     for key in ("K", "inputs", "outputs", "R", "design_modes"):
         if data.get(key) is None:
             raise DesignFileError(f"{path}: the gain-matrix design file lacks {key!r} (u = -K y needs K, its inputs"
@@ -98,17 +198,88 @@ def _check_gain_matrix_file(path, data: dict) -> None:
         raise DesignFileError(f"{path}: 'controller' D is not -K (the file was edited?); export refuses it")
 
 
-def design_problem_and_settings(data: dict):
+def problem_record(given) -> dict:
+    """The problem of a design as its design file records it: ``problem_source`` (the file read),
+    ``problem_toml`` (its text) and, when its ``[robust]`` section lists other problem files,
+    ``robust_problem_tomls`` (each listed name, as written, -> that file's text), so that the design
+    file rebuilds its problem from any directory (:func:`design_problem`)."""
+    import tomllib
+
+    from ..problem.reader import _resolve
+
+    path = _resolve(given)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError:
+        return {"problem_source": str(path), "problem_toml": None}
+    out = {"problem_source": str(path), "problem_toml": text}
+    try:
+        listed = tomllib.loads(text).get("robust", {}).get("problems", [])
+    except (tomllib.TOMLDecodeError, AttributeError):
+        return out
+    tomls = {}
+    for name in listed if isinstance(listed, list) else ():
+        if isinstance(name, str):
+            other = Path(name) if Path(name).is_absolute() else path.parent / name
+            try:
+                tomls[name] = other.read_text(encoding="utf-8")
+            except OSError:
+                pass
+    if tomls:
+        out["robust_problem_tomls"] = tomls
+    return out
+
+
+def design_problem(data: dict, path=None):
+    """The design's problem, rebuilt from its text in the design file (from any directory): the
+    problem files its ``[robust]`` section lists come from ``robust_problem_tomls`` when the file
+    carries them, else relative to the problem's recorded source, else to the design file ``path``.
+    Refuses, naming the design file and ``problem_toml``, a text that is not a valid problem."""
+    import dataclasses
+    import tempfile
     import tomllib
 
     from ..problem.reader import problem_from_dict
+    from ..problem.schema import ProblemError
+
+    where = f"{path}: 'problem_toml'" if path is not None else "'problem_toml'"
+    try:
+        raw = tomllib.loads(data["problem_toml"])
+    except tomllib.TOMLDecodeError as exc:
+        raise DesignFileError(f"{where}: not valid TOML ({_short(exc)})") from None
+    except RecursionError:
+        raise DesignFileError(f"{where}: not valid TOML (nested too deeply)") from None
+    source = data.get("problem_source", "<design>")
+    dirs = [Path(source).parent] if source and Path(source).parent.is_dir() else []
+    dirs += [Path(path).resolve().parent] if path is not None else []
+    robust = raw.get("robust") if isinstance(raw.get("robust"), dict) else None
+    listed = robust.get("problems") if robust is not None else None
+    carried = data.get("robust_problem_tomls") or {}
+    with tempfile.TemporaryDirectory(prefix="acld-design-") as tmp:
+        if isinstance(listed, list):
+            names = list(listed)
+            for i, name in enumerate(names):
+                if isinstance(name, str) and isinstance(carried.get(name), str):
+                    target = Path(tmp) / f"{i}.toml"
+                    target.write_text(carried[name], encoding="utf-8")
+                    listed[i] = str(target)
+                elif isinstance(name, str) and not Path(name).is_absolute():
+                    found = [d / name for d in dirs if (d / name).is_file()]
+                    if found:
+                        listed[i] = str(found[0])
+        try:
+            problem = problem_from_dict(raw, source=str(source), base_dir=dirs[0] if dirs else None)
+        except ProblemError as exc:
+            raise DesignFileError(f"{where}: {_short(exc)}") from None
+        if isinstance(listed, list) and problem.robust is not None and problem.robust.problem_files:
+            problem = problem.replace(robust=dataclasses.replace(problem.robust, problem_files=tuple(names)))
+    return problem
+
+
+def design_problem_and_settings(data: dict, path=None):
     from .objectives import DesignSettings
 
-    problem = problem_from_dict(tomllib.loads(data["problem_toml"]), source=data.get("problem_source", "<design>"))
-    st = dict(data["settings"])
-    if st.get("band") is not None:
-        st["band"] = tuple(st["band"])
-    return problem, DesignSettings(**st)
+    return design_problem(data, path), DesignSettings(**_settings_arguments(data["settings"]))
 
 
 def discretise(controller: Controller, dt: float, method: str = "tustin") -> Controller:
@@ -123,6 +294,41 @@ def discretise(controller: Controller, dt: float, method: str = "tustin") -> Con
     Ad, Bd, Cd, Dd, _ = cont2discrete((c.A, c.B, c.C, c.D), dt, method="bilinear" if method == "tustin" else "zoh")
     return Controller(Ad, Bd, Cd, Dd, c.outputs, c.input, c.kind, dt, {**c.parameters, "discretisation": method},
                       c.inputs)  # fmt: skip
+
+
+#: Least decay of the sampled loop per sample, 1 - spectral radius, the sampled-data check resolves. The
+#: gap between the sampled and the continuous h2 is O(T) (one sample of delay), about (1 - rho) times a
+#: constant of order one; the h2 values themselves are accurate to 1e-8 (Table 1) to 3e-7 (the patch
+#: beam's stiff full model) relative, so below 1e-8 the gap is no longer resolved (Table 1 at 1e11 Hz,
+#: 1 - rho = 1.2e-9: the gap 6.1e-8 against 4.7e-8; the patch beam at 1e9 Hz: 25 % off).
+MIN_DECAY_PER_SAMPLE = 1e-8
+#: Least T |lambda| of a dynamic controller's slowest pole: below it e^{Ac T} (or its Tustin map) is the
+#: identity to within 1e-8, so the discrete controller (float64, as deployed) keeps fewer than 8 of its
+#: dynamics' digits.
+MIN_POLE_PER_SAMPLE = 1e-8
+
+
+def check_resolution(rho: float, dt: float) -> None:
+    """Refuse (naming --sample-rate) a stable sampled loop that decays by less than
+    :data:`MIN_DECAY_PER_SAMPLE` per sample: its check cannot be computed to the digits it needs."""
+    if rho < 1 and 1 - rho < MIN_DECAY_PER_SAMPLE:
+        decay = -math.log(rho) / dt
+        raise ValueError(f"--sample-rate: {1 / dt:g} Hz is beyond what the sampled-data check resolves: the loop"
+                         f" decays by {1 - rho:.2g} per sample (below {MIN_DECAY_PER_SAMPLE:g}), so its h2's gap to"
+                         f" the continuous loop's is below the check's accuracy; use at most"
+                         f" {decay / MIN_DECAY_PER_SAMPLE:.3g} Hz")  # fmt: skip
+
+
+def check_controller_rate(controller: Controller, dt: float) -> None:
+    """Refuse (naming --sample-rate) a rate at which a dynamic controller's slowest pole moves by less
+    than :data:`MIN_POLE_PER_SAMPLE` per sample (its discrete form keeps too few digits of it)."""
+    if controller.order == 0:
+        return
+    slow = float(np.abs(np.linalg.eigvals(controller.A)).min())
+    if slow > 0 and dt * slow < MIN_POLE_PER_SAMPLE:
+        raise ValueError(f"--sample-rate: {1 / dt:g} Hz: the controller's slowest pole ({slow:.4g} 1/s) moves by"
+                         f" {dt * slow:.2g} per sample, below {MIN_POLE_PER_SAMPLE:g}: its discrete form would keep"
+                         f" fewer than 8 digits of it; use at most {slow / MIN_POLE_PER_SAMPLE:.3g} Hz")  # fmt: skip
 
 
 def check_sample_rate(rate: float, kept_hz, allow_aliasing: bool = False) -> None:
@@ -159,12 +365,18 @@ def sampled_loop(ss, ctrl_d: Controller, load_amplitude: float = 1.0, delay: int
     T = ctrl_d.dt
     A, Bu, bd, Cy, Dy, cz, dz = _full_matrices(ss, ctrl_d, load_amplitude, performance)
     n, k, m, q = A.shape[0], ctrl_d.order, Cy.shape[0], Bu.shape[1]
-    Phi = sla.expm(A * T)
+    # Phi = e^{AT} and G1 = integral_0^T e^{As} ds from one block exponential, Phi - I = A G1: formed
+    # without the cancellation of e^{AT} - I, which costs the slow modes' digits at high rates (a kept mode
+    # with T |lambda| = 1e-6 keeps 10 of 16 digits there; the h2 gap to the continuous loop is O(T)).
+    E = sla.expm(np.block([[A, np.eye(n)], [np.zeros((n, 2 * n))]]) * T)
+    Phi, G1 = E[:n, :n], E[:n, n:]
+    Psi = A @ G1  # Phi - I
     Ainv_B = np.linalg.solve(A, Bu)
-    Gam = Phi @ Ainv_B - Ainv_B  # A^{-1} (Phi - I) B_u
+    Gam = G1 @ Bu  # A^{-1} (Phi - I) B_u
     # Per-interval integral of z^2 with x(t_k) = x, command held at u: a quadratic form in [x; u].
-    Wa = sla.solve_continuous_lyapunov(A.T, Phi.T @ np.outer(cz, cz) @ Phi - np.outer(cz, cz))
-    Ja = np.linalg.solve(A.T, (Phi - np.eye(n)).T @ cz)  # (c A^{-1} (Phi - I))^T
+    Q = np.outer(cz, cz)
+    Wa = sla.solve_continuous_lyapunov(A.T, Psi.T @ Q + Q @ Psi + Psi.T @ Q @ Psi)  # Phi^T Q Phi - Q
+    Ja = G1.T @ cz  # (c A^{-1} (Phi - I))^T
     S = np.hstack([np.eye(n), Ainv_B])
     g = np.r_[np.zeros(n), dz - cz @ Ainv_B]
     Wxu = S.T @ Wa @ S + np.outer(S.T @ Ja, g) + np.outer(g, S.T @ Ja) + T * np.outer(g, g)
@@ -197,11 +409,21 @@ def sampled_loop(ss, ctrl_d: Controller, load_amplitude: float = 1.0, delay: int
 
 
 def sampled_h2(M, W, Wu, zeta0, r: float) -> float:
-    import scipy.linalg as sla
-
-    if np.max(np.abs(np.linalg.eigvals(M))) >= 1:
+    """zeta0^T X zeta0 with X = sum_k (M^T)^k (W + r Wu) M^k, by doubling (Smith: X <- X + A X A^T,
+    A <- A^2 from A = M^T): about log2(1 / (1 - rho)) squarings, accurate where rho = spectral radius
+    of M is within 1e-9 of 1 (a high rate), where scipy's bilinear transform to a continuous Lyapunov
+    equation loses digits as eps / (1 - rho)."""
+    rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+    if rho >= 1:
         return math.inf
-    X = sla.solve_discrete_lyapunov(M.T, W + r * Wu)
+    X, Ak = W + r * Wu, M.T.copy()
+    X = 0.5 * (X + X.T)
+    for _ in range(200):
+        step = Ak @ X @ Ak.T
+        X = X + 0.5 * (step + step.T)
+        Ak = Ak @ Ak
+        if np.abs(step).max() <= 1e-17 * np.abs(X).max() and np.abs(Ak).max() <= 1e-8:
+            break
     return float(zeta0 @ X @ zeta0)
 
 
@@ -270,6 +492,7 @@ def sampled_check(ss, cont: Controller, disc: Controller, load_amplitude: float,
         return _sampled_check_weighted(ss, cont, disc, load_amplitude, design_objective, delay, performance, R)
     M, W, Wu, z0 = sampled_loop(ss, disc, load_amplitude, delay)
     rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+    check_resolution(rho, disc.dt)
     A = full_model_loop(ss, cont, load_amplitude)[0]
     cdecay = float(-np.max(np.linalg.eigvals(A).real))
     T = disc.dt
@@ -286,6 +509,7 @@ def _sampled_check_weighted(ss, cont, disc, load_amplitude, design_objective, de
     """:func:`sampled_check` for h2 with a weight matrix R (z^2 + u^T R u)."""
     M, W, Wu, z0 = sampled_loop(ss, disc, load_amplitude, delay, performance, R)
     rho = float(np.max(np.abs(np.linalg.eigvals(M))))
+    check_resolution(rho, disc.dt)
     A_cl, b, Q = continuous_full_loop(ss, cont, load_amplitude, performance, R)
     cdecay = float(-np.max(np.linalg.eigvals(A_cl).real))
     decay = -math.log(rho) / disc.dt if rho > 0 else math.inf
@@ -589,20 +813,23 @@ def write_files(directory, files: dict[str, str]) -> list[str]:
 
 
 def export_design(path, sample_rate: float, formats=("json",), method: str = "tustin", allow_aliasing: bool = False,
-                  delay: int = 1, progress=None) -> tuple[dict, dict[str, str]]:  # fmt: skip
-    """Load, check the rate, discretise, recheck on the full model; returns (result, files)."""
+                  delay: int = 1, progress=None, allow_failed: bool = False) -> tuple[dict, dict[str, str]]:  # fmt: skip
+    """Load, check the rate, discretise, recheck on the full model; returns (result, files). A design
+    that failed is refused (:func:`load_design`) unless ``allow_failed``; its result and controller.json
+    then carry ``"design_failure"``, the reason."""
     from .objectives import _weight, design_plant
 
     say = progress or (lambda _m: None)
-    data = load_design(path)
+    data = load_design(path, allow_failed)
     check_sample_rate(sample_rate, data["kept_frequencies_hz"], allow_aliasing)
     if is_gain_matrix(data):
         return _export_gain_matrix(path, data, sample_rate, formats, allow_aliasing, delay, say)
     cont = Controller.from_dict(data["controller"])
     dt = 1.0 / sample_rate
+    check_controller_rate(cont, dt)
     disc = discretise(cont, dt, method)
     say("rebuilding the full-order model from the design's problem")
-    problem, settings = design_problem_and_settings(data)
+    problem, settings = design_problem_and_settings(data, path)
     plant = design_plant(problem, settings)
     r = _weight(plant, settings) if settings.objective == "h2" else None
     say(f"checking the sampled-data loop at {sample_rate:g} Hz with {delay} sample of delay")
@@ -614,7 +841,7 @@ def export_design(path, sample_rate: float, formats=("json",), method: str = "tu
             "objective_name": settings.objective, "sample_rate_hz": sample_rate,
             "discretisation": "none (static gain)" if cont.order == 0 else method,
             "highest_kept_mode_hz": max(data["kept_frequencies_hz"]), "aliasing_allowed": allow_aliasing,
-            "continuous_controller": cont.to_dict()}  # fmt: skip
+            "design_failure": design_failure(data), "continuous_controller": cont.to_dict()}  # fmt: skip
     files = export_files(disc, check, formats, header, meta)
     result = {**meta, "controller": disc.to_dict(), "sampled_check": check.to_dict(), "formats": list(formats)}
     return result, files
@@ -641,16 +868,13 @@ class BalancedStateSpace:
         return np.asarray(C) * self.scale, D, E
 
 
-def gain_matrix_models(data: dict):
+def gain_matrix_models(data: dict, path=None):
     """(problem, MimoPlant, performance) of a gain-matrix design file: the design model it was
     designed on (its design modes, inputs, outputs) with the full-order state space, and (c_z, d_z)
     of z = w at the first sensor on the full state (as :func:`.mimo.mimo_plant` weighs it)."""
-    import tomllib
-
-    from ..problem.reader import problem_from_dict
     from .mimo import mimo_plant
 
-    problem = problem_from_dict(tomllib.loads(data["problem_toml"]), source=data.get("problem_source", "<design>"))
+    problem = design_problem(data, path)
     plant = mimo_plant(problem, int(data["design_modes"]), data["inputs"], data["outputs"])
     x_z = problem.sensors[0].position if problem.sensors else plant.ss.model.sensor_position
     C, D, _ = plant.ss.output("w", x_z)
@@ -667,7 +891,7 @@ def _export_gain_matrix(path, data, sample_rate, formats, allow_aliasing, delay,
     cont = Controller.gain_matrix(data["K"], data["inputs"], data["outputs"])
     disc = discretise(cont, 1.0 / sample_rate)
     say("rebuilding the full-order model from the design's problem")
-    _, plant, performance = gain_matrix_models(data)
+    _, plant, performance = gain_matrix_models(data, path)
     bal = BalancedStateSpace(plant.ss)
     R = np.array(data["R"], dtype=float)
     say(f"checking the sampled-data loop at {sample_rate:g} Hz with {delay} sample of delay")
@@ -680,7 +904,7 @@ def _export_gain_matrix(path, data, sample_rate, formats, allow_aliasing, delay,
             "objective_name": "h2", "sample_rate_hz": sample_rate, "discretisation": "none (static gain)",
             "highest_kept_mode_hz": max(data["kept_frequencies_hz"]), "aliasing_allowed": allow_aliasing,
             "inputs": list(cont.inputs), "outputs": list(cont.outputs), "R": R.tolist(),
-            "continuous_controller": cont.to_dict()}  # fmt: skip
+            "design_failure": design_failure(data), "continuous_controller": cont.to_dict()}  # fmt: skip
     files = export_files(disc, check, formats, header, meta)
     result = {**meta, "controller": disc.to_dict(), "sampled_check": check.to_dict(), "formats": list(formats)}
     return result, files

@@ -466,10 +466,21 @@ def certify_design(plant: MimoPlant, K, alpha: float | None = None) -> Certifica
 
 def lqr_baseline(plant: MimoPlant) -> dict:
     """Full-state LQR (python-control ``lqr``, Q = c_z^T c_z and R): its h2 lower-bounds every gain
-    matrix. ``riccati_cost`` is b_d^T P b_d, ``h2_cost`` the same recomputed from the closed loop."""
+    matrix. ``riccati_cost`` is b_d^T P b_d, ``h2_cost`` the same recomputed from the closed loop.
+    Where the Riccati solver's reordering fails on the inputs as they are (weights R of 1e-9 beside
+    input columns of 1e5, a nearly uncontrollable relaxation mode: the pinned-pinned patch beam), it is
+    solved again on inputs scaled to R = I (v = R^(1/2) u, the same problem exactly)."""
     import control
 
-    K, P, _ = control.lqr(plant.A, plant.B, np.outer(plant.c_z, plant.c_z), plant.R)
+    Q = np.outer(plant.c_z, plant.c_z)
+    try:
+        K, P, _ = control.lqr(plant.A, plant.B, Q, plant.R)
+    except (ValueError, np.linalg.LinAlgError):
+        w = np.sqrt(np.diag(plant.R))
+        if not np.allclose(plant.R, np.diag(w**2), rtol=0, atol=0) or not np.all(w > 0):
+            raise
+        Kv, P, _ = control.lqr(plant.A, plant.B / w[None, :], Q, np.eye(plant.n_u))
+        K = np.asarray(Kv) / w[:, None]  # u = R^(-1/2) v = -R^(-1/2) K_v x
     K = np.asarray(K)
     full = MimoPlant(**{**plant.__dict__, "C": np.eye(plant.n), "outputs": tuple(f"x{i}" for i in range(plant.n))})
     return {"K": K, "riccati_cost": float(plant.b_d @ np.asarray(P) @ plant.b_d), "h2_cost": h2_cost(full, K),
@@ -645,6 +656,8 @@ class MimoReport:
     open_loop_h2: float
     simulated_h2: float | None
     strain_amplitudes: list
+    errors: dict = field(default_factory=dict)  # check or comparison -> why it could not be computed
+    linear_theory: tuple = ()  # DeflectionCheck per response at the design load (report.linear_theory_checks)
 
     @property
     def spillover(self) -> bool:
@@ -652,7 +665,8 @@ class MimoReport:
 
     @property
     def success(self) -> bool:
-        return self.design.success and self.certificate.certified and not self.spillover
+        """No :meth:`failure`: the one verdict (the exit code, the JSON's ``success`` and ``failure``)."""
+        return self.failure() is None
 
     def failure(self) -> str | None:
         """Why the design is not a result (None when it is)."""
@@ -663,6 +677,9 @@ class MimoReport:
         if self.spillover:
             return (f"spillover: the gains stabilise the {self.n_modes}-mode design model but not the full-order model"
                     f" (decay rate {self.full_order_decay_rate:.4g} 1/s), also at the largest design model tried")
+        if self.errors:
+            stage, why = next(iter(self.errors.items()))
+            return f"{stage} could not be computed ({why})"
         return None
 
     def to_dict(self) -> dict:
@@ -674,6 +691,8 @@ class MimoReport:
                "certified": bool(self.certificate.certified), "lqr_h2": self.lqr_h2, "lqg_h2": self.lqg_h2,
                "open_loop_h2": self.open_loop_h2, "simulated_h2": self.simulated_h2,
                "strain_amplitudes": self.strain_amplitudes, "performance": self.plant.performance,
+               "failure": self.failure(), "not_computed": dict(self.errors),
+               "linear_theory": [c.to_dict() for c in self.linear_theory],
                "units": {"h2": "m^2 s", "K": "strain per m", "decay_rate": "1/s"}}  # fmt: skip
         if self.other is not None:
             out["other"] = {"structure": [s for s in STRUCTURES if s != self.structure][0], "K": self.other.K.tolist(),
@@ -716,11 +735,19 @@ class MimoReport:
         if self.simulated_h2 is not None:
             lines.append(f"  simulator (design model): {self.simulated_h2:.6g} m^2 s (relative difference"
                          f" {abs(self.simulated_h2 / d.h2 - 1):.1e})")
-        lines.append(f"  LQR (full state): {self.lqr_h2:.6g} m^2 s; LQG (the same sensors, 1% noise): {self.lqg_h2:.6g} m^2 s")
+        lqr = "NOT COMPUTED" if "the LQR baseline" in self.errors else f"{self.lqr_h2:.6g} m^2 s"
+        lqg = "NOT COMPUTED" if "the LQG baseline" in self.errors else f"{self.lqg_h2:.6g} m^2 s"
+        lines.append(f"  LQR (full state): {lqr}; LQG (the same sensors, 1% noise): {lqg}")
+        for stage, why in self.errors.items():
+            lines.append(f"  {stage}: NOT COMPUTED ({why})")
+        if self.failure() is not None:
+            lines.insert(1, f"  DESIGN FAILED: {self.failure()}")
         for row in self.strain_amplitudes:
             limit = row["limit"]
             tail = "no limit given" if limit is None else (f"limit {limit:.4g}" + (" EXCEEDED" if row["amplitude"] > limit else ""))
             lines.append(f"  {row['input']}: strain amplitude {row['amplitude']:.4g} at the design load ({tail})")
+        beyond = [c for c in self.linear_theory if not c.holds]
+        lines += [f"  {c.text()}" for c in beyond or self.linear_theory[:1]]
         return "\n".join(lines)
 
 
@@ -753,7 +780,11 @@ def mimo_report(problem: Problem, structure: str = "decentralised", n_modes: int
         if rate > 0 or 2 * n > max_modes:
             break
         n *= 2
-    other = dec if structure == "full" else design(plant, None, alpha, K0=d.K)
+    from .report import computed
+
+    errors: dict = {}
+    other = dec if structure == "full" else computed(errors, "the full K beside it",
+                                                     lambda: design(plant, None, alpha, K0=d.K))  # fmt: skip
     cert = certify_design(plant, d.K, alpha if alpha > 0 else None)
     sim_h2 = None
     if d.decay_rate > 0:
@@ -763,9 +794,20 @@ def mimo_report(problem: Problem, structure: str = "decentralised", n_modes: int
             sim_h2 = simulated_h2(plant, d.K, settle=6.0, samples_per_period=40)  # Simpson to about 1e-6
         except SimulationError as exc:  # too many samples for the fastest mode: say so, keep the design
             say(f"simulator replay skipped: {exc}")
-    return MimoReport(problem.name, structure, plant, d, other, cert, n, attempts, rate, lqr_baseline(plant)["h2_cost"],
-                      lqg_baseline(plant)["h2_cost"], h2_cost(plant, np.zeros((plant.n_u, plant.n_y))), sim_h2,
-                      _strain_amplitudes(problem, plant, d.K))  # fmt: skip
+    nan = float("nan")
+    lqr = computed(errors, "the LQR baseline", lambda: lqr_baseline(plant)["h2_cost"], nan)
+    lqg = computed(errors, "the LQG baseline", lambda: lqg_baseline(plant)["h2_cost"], nan)
+    report = MimoReport(problem.name, structure, plant, d, other, cert, n, attempts, rate, lqr, lqg,
+                        h2_cost(plant, np.zeros((plant.n_u, plant.n_y))), sim_h2,
+                        _strain_amplitudes(problem, plant, d.K), errors)  # fmt: skip
+    if np.all(np.isfinite(d.K)):
+        from .report import LOAD_UNITS, linear_theory_checks
+
+        report.linear_theory = linear_theory_checks(
+            problem, plant.closed_loop(d.K), plant.A, plant.b_d, plant.c_z, signal=plant.performance,
+            omega=problem.excitation.frequency, first_frequency=2 * np.pi * plant.reduced.frequencies_hz[0],
+            decay_rate=d.decay_rate, load=f"{plant.load_amplitude:g} {LOAD_UNITS.get(plant.load_input, '')}")  # fmt: skip
+    return report
 
 
 def _strain_amplitudes(problem: Problem, plant: MimoPlant, K) -> list[dict]:

@@ -64,16 +64,51 @@ def simulation_plant(plant: DesignPlant):
     for name in plant.outputs if plant.rate_law is not None else ():
         C, D, E = ss.output(name)  # the rate output keeps its D and E: the simulator closes it exactly
         maps[name] = (np.atleast_2d(np.real(C @ T_inv)), np.atleast_2d(D), np.atleast_2d(E))
+    # The energies are quadratic forms of q = Px x + Pu u and q' = Vx x + Vu u + Vdu u'. On the design
+    # model they are forms in z = [x; u] and z' = [x; u; u'] alone: with those as the simulator's
+    # coordinates (q <- [z; 0], q' <- [0; z']) and the forms' Gram matrices (Pz^T K Pz, Vz^T M Vz) as its
+    # stiffness and mass, every energy is the same at every sample (M and C vanish exactly on the
+    # condensed axial rates that Vu carries), for a fraction of the cost: the full model's n_q x n_q forms
+    # took 90 of the 140 s of the two-patch design's simulator runs.
+    Pz = np.hstack([full.Px @ T_inv, full.Pu])
+    Vz = np.hstack([full.Vx @ T_inv, full.Vu, full.Vdu])
+    n, m = red.n_states, full.Pu.shape[1]
+    a, b = n + m, n + 2 * m  # position part, rate part of the new coordinates
+    eye = np.eye(a + b)
+    Px, Pu, Vx, Vu, Vdu = (np.ascontiguousarray(eye[:, c]) for c in (slice(0, n), slice(n, a), slice(a, a + n),
+                                                                    slice(a + n, a + n + m), slice(a + n + m, a + b)))
+
+    def on_q(X):
+        out = np.zeros((a + b, a + b))
+        out[:a, :a] = Pz.T @ X @ Pz
+        return 0.5 * (out + out.T)
+
+    def on_rates(X):
+        out = np.zeros((a + b, a + b))
+        out[a:, a:] = Vz.T @ X @ Vz
+        return 0.5 * (out + out.T)
+
     return sim.Plant(
-        A=red.A, B=red.B, inputs=tuple(red.inputs), output_maps=maps,
-        Px=full.Px @ T_inv, Pu=full.Pu, Vx=full.Vx @ T_inv, Vu=full.Vu, Vdu=full.Vdu,
-        M=full.M, K_ext=full.K_ext, K_bend=full.K_bend, K_shear=full.K_shear, C=full.C, Bq=full.Bq,
+        A=red.A, B=red.B, inputs=tuple(red.inputs), output_maps=maps, Px=Px, Pu=Pu, Vx=Vx, Vu=Vu, Vdu=Vdu,
+        M=on_rates(full.M), K_ext=on_q(full.K_ext), K_bend=on_q(full.K_bend), K_shear=on_q(full.K_shear),
+        C=on_rates(full.C), Bq=np.vstack([Pz.T @ full.Bq, np.zeros((b, full.Bq.shape[1]))]),
         n_second_order=red.n_states, state_coordinates=np.arange(red.n_states), length=full.length,
         name=f"{full.name} (design model, {len(red.frequencies_hz)} modes)",
     )  # fmt: skip
 
 
-def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_period: int = 200) -> SimulationCheck:
+def _run(say, what: str, model, laws, loading, t_end: float, dt: float):
+    """``simulate.simulate`` with a progress line first: what is run and how many samples (the
+    simulator steps sample by sample, so that is what a check costs)."""
+    from .. import simulate as sim
+
+    if say is not None:
+        say(f"simulator: {what}, {t_end / dt:.3g} samples of the {model.n_states}-state design model")
+    return sim.simulate(model, laws, loading, t_end=t_end, dt=dt)
+
+
+def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_period: int = 200,
+                        progress=None) -> SimulationCheck:  # fmt: skip
     """Recompute ``sol``'s objective from time responses of the design model in the
     simulator: amplitude and peak from the last period of a harmonic run, h2 from
     the impulse response integrated in time, decay from the slope of log |z|^2 of
@@ -102,16 +137,17 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
             omega = plant.omega_d if obj != "peak" else _peak_frequency(plant, sol)
         period = 2 * np.pi / omega
         n_periods = int(np.ceil(2 * settle / period)) + 1
-        run = sim.simulate(model, laws, sim.harmonic(plant.load_input, plant.load_amplitude, omega),
-                           t_end=n_periods * period, dt=period / points_per_period)  # fmt: skip
+        run = _run(progress, f"harmonic run at {omega:.6g} rad/s, {n_periods} periods", model, laws,
+                   sim.harmonic(plant.load_input, plant.load_amplitude, omega), n_periods * period,
+                   period / points_per_period)  # fmt: skip
         last = run.t >= run.t[-1] - period * (1 + 1e-9)
         value = float(np.abs(run.outputs["sensor_displacement"][last]).max())
         if obj == "harmonic":
             value = value**2 + _weight(plant, sol.settings) * float(np.abs(run.input(u_name)[last]).max()) ** 2
         method = f"max |{_w(plant)}| (and |eps|) over the last of {n_periods} periods, {points_per_period} samples per period"
     elif obj == "h2":
-        run = sim.simulate(model, laws, sim.impulse(plant.load_input, plant.load_amplitude),
-                           t_end=2 * settle, dt=fine)  # fmt: skip
+        run = _run(progress, f"impulse response over {2 * settle:.3g} s", model, laws,
+                   sim.impulse(plant.load_input, plant.load_amplitude), 2 * settle, fine)  # fmt: skip
         integrand = run.outputs["sensor_displacement"] ** 2 + _weight(plant, sol.settings) * run.input(u_name) ** 2
         value = float(simpson(integrand, x=run.t))
         method = f"Simpson quadrature of z^2 + r eps^2 after an impulse in the load, dt = {fine:.3g} s"
@@ -120,7 +156,8 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
         # coordinate (left eigenvector) along the simulated free decay and fit log |eta|.
         lam, W = np.linalg.eig(plant.closed_loop(sol.K).T)
         j = int(np.argmax(lam.real))
-        run = sim.simulate(model, laws, sim.initial_state(np.ones(model.n_states)), t_end=2 * settle, dt=fine)
+        run = _run(progress, f"free decay over {2 * settle:.3g} s", model, laws,
+                   sim.initial_state(np.ones(model.n_states)), 2 * settle, fine)  # fmt: skip
         states = run.states if plant.rate_law is None else np.column_stack([run.states, run.input(u_name)])
         eta = states @ W[:, j]
         keep = np.abs(eta) > 1e-200
@@ -130,13 +167,14 @@ def simulated_objective(plant: DesignPlant, sol: GainSolution, *, points_per_per
 
 
 def actuator_limit_check(plant: DesignPlant, sol: GainSolution, overload: float = 2.0,
-                         points_per_period: int = 200) -> dict | None:  # fmt: skip
+                         points_per_period: int = 200, progress=None) -> dict | None:  # fmt: skip
     """The actuator limit (max_strain / max_voltage) in closed loop, under the design's harmonic load
     at its frequency: the largest load amplitude whose steady strain stays inside the limit (the
     loop is linear: the design amplitude times limit / strain amplitude), checked by the simulator at
     that amplitude, and at ``overload`` times it with the strain saturated at the limit
-    (``simulate.saturation``): the steady tip amplitude then, beside the linear loop's. Single-output
-    static laws; None otherwise or without a limit."""
+    (``simulate.saturation``): the steady amplitude of the measured displacement (``measured``: w(L) on a
+    cantilever, else w at the sensor; the ``*_tip_*`` keys keep their names) then, beside the linear loop's.
+    Single-output static laws; None otherwise or without a limit."""
     from .. import simulate as sim
 
     limit = plant.strain_limit
@@ -150,21 +188,22 @@ def actuator_limit_check(plant: DesignPlant, sol: GainSolution, overload: float 
     period = 2 * np.pi / plant.omega_d
     n = int(np.ceil(16.0 / sol.decay_rate / period)) + 1
 
-    def run(amplitude, law):
-        r = sim.simulate(model, [law], sim.harmonic(plant.load_input, amplitude, plant.omega_d), t_end=n * period,
-                         dt=period / points_per_period)  # fmt: skip
+    def run(amplitude, law, what):
+        r = _run(progress, f"{what}, harmonic load at {plant.omega_d:g} rad/s, {n} periods", model, [law],
+                 sim.harmonic(plant.load_input, amplitude, plant.omega_d), n * period, period / points_per_period)  # fmt: skip
         last = r.t >= r.t[-1] - period * (1 + 1e-9)
         return float(np.abs(r.input(u)[last]).max()), float(np.abs(r.outputs["sensor_displacement"][last]).max())
 
-    eps_at, w_at = run(a_max, sim.proportional(name, K, u))
-    eps_sat, w_sat = run(overload * a_max, sim.saturation(name, K, limit, u))
+    eps_at, w_at = run(a_max, sim.proportional(name, K, u), "linear loop at the largest load")
+    eps_sat, w_sat = run(overload * a_max, sim.saturation(name, K, limit, u), f"saturated loop at {overload:g}x it")
     return {"strain_limit": limit, "load_frequency_rad_s": plant.omega_d, "max_load_amplitude": a_max,
             "design_load_amplitude": plant.load_amplitude, "strain_per_load": per_load,
             "simulated_strain_at_max_load": eps_at, "simulated_tip_at_max_load_m": w_at,
             "overload_factor": overload, "saturated_strain": eps_sat, "saturated_tip_m": w_sat,
             "linear_tip_at_overload_m": overload * abs(z_unit) * a_max / plant.load_amplitude,
+            "measured": _w(plant),  # what the *_tip_* amplitudes measure (the sensor: w(L) only on a cantilever)
             "method": f"simulator, harmonic load, max over the last of {n} periods ({points_per_period} samples each)",
-            "saturated_loop": saturated_loop_check(plant, sol, limit)}  # fmt: skip
+            "saturated_loop": saturated_loop_check(plant, sol, limit, progress=progress)}  # fmt: skip
 
 
 # ---------------------------------------------------------------------------------
@@ -296,7 +335,8 @@ def _kyp_lmi(A, b, k) -> tuple[bool, float | None, str]:
     return bool(ok), max_eig, status
 
 
-def saturated_loop_check(plant: DesignPlant, sol: GainSolution, limit: float, depth: float = 10.0) -> dict:
+def saturated_loop_check(plant: DesignPlant, sol: GainSolution, limit: float, depth: float = 10.0,
+                         progress=None) -> dict:  # fmt: skip
     """Whether the saturated loop stays stable: the circle criterion on the design model
     (:func:`circle_criterion`, the verdict) and the simulator: a free decay with the strain saturated at
     ``limit``, from the state a load impulse leaves scaled so that the linear loop's strain would peak at
@@ -308,6 +348,8 @@ def saturated_loop_check(plant: DesignPlant, sol: GainSolution, limit: float, de
     if plant.rate_law is not None:
         return {"circle_criterion": CircleCriterion("does not apply", "the fed-back output responds to the strain rate"
                                                     " (the strain is a state of the loop)").to_dict()}  # fmt: skip
+    if progress is not None:
+        progress("saturated loop: circle criterion (KYP LMI, cvxpy, and a frequency sweep)")
     circle = circle_criterion(plant.A, plant.b_u, k)
     (name, K), = sol.gains().items()
     model, u = simulation_plant(plant), plant.ss.inputs[0]
@@ -315,9 +357,11 @@ def saturated_loop_check(plant: DesignPlant, sol: GainSolution, limit: float, de
     t_end = 20.0 / max(slow, 1e-9) if slow > 0 else 20.0 / max(sol.decay_rate, 1e-9)
     dt = 2 * np.pi / (10 * _fastest_kept(plant))  # exact between switches; 10 samples a period to find them
     dt = max(dt, t_end / 1.5e6)
-    lin = sim.simulate(model, [sim.proportional(name, K, u)], sim.initial_state(plant.b_d), t_end=min(t_end, 8.0 / sol.decay_rate), dt=dt)
+    lin = _run(progress, "linear free decay (to scale the start)", model, [sim.proportional(name, K, u)],
+               sim.initial_state(plant.b_d), min(t_end, 8.0 / sol.decay_rate), dt)  # fmt: skip
     scale = depth * limit / max(float(np.abs(lin.input(u)).max()), 1e-300)
-    run = sim.simulate(model, [sim.saturation(name, K, limit, u)], sim.initial_state(scale * plant.b_d), t_end=t_end, dt=dt)
+    run = _run(progress, f"saturated free decay from {depth:g}x the limit over {t_end:.3g} s", model,
+               [sim.saturation(name, K, limit, u)], sim.initial_state(scale * plant.b_d), t_end, dt)  # fmt: skip
     x = run.states
     start, end = float(np.linalg.norm(x[0])), float(np.linalg.norm(x[-1]))
     tail = run.t >= run.t[-1] - 0.1 * t_end
@@ -432,17 +476,50 @@ class DesignReport:
     actuator: dict | None = None  # actuator_limit_check: the largest load inside the limit, saturation past it
     band_sweep: dict = dataclasses.field(default_factory=dict)  # peak: the band peak re-swept (band_peak_check)
     robust_set: str | None = None  # the robust set in words (control.robust.describe)
+    errors: dict = dataclasses.field(default_factory=dict)  # check or comparison -> why it could not be computed
+    linear_theory: tuple = ()  # DeflectionCheck per response the report shows (linear_theory_checks)
+
+    @property
+    def failure(self) -> str | None:
+        """The verdict: why the design is not a result, None when it is one. A result is solved,
+        certified at the requested margin, stable on the full-order model (no spillover into the
+        modes the design model left out), for hinf and peak with the bounded-real lemma's bound
+        certified and confirmed by the sweep, and with every check of the report computed
+        (:attr:`errors`). The one verdict every consumer reads: ``acld-opt design`` exits 3 on it,
+        the JSON's ``success`` and ``failure`` are it, and ``acld-opt export`` refuses such a file."""
+        s, st, c = self.solution, self.settings, self.certificate
+        if not s.success:
+            why = f"design failed: {s.status}"
+            if st.alpha > 0 and not c.certified:
+                why += f"; --alpha {st.alpha:g} 1/s is not met (decay rate {s.decay_rate:.4g} 1/s)"
+            elif s.status.startswith("stopped at the time limit"):
+                why += "; --max-time gives it longer"
+            return why
+        if not c.certified:
+            return f"design not certified at the requested --alpha {st.alpha:g} 1/s (LMI: {c.status})"
+        if self.spillover:
+            return (f"spillover: the gains stabilise the {st.n_modes}-mode design model but not the full-order"
+                    f" model (decay rate {self.full_model['decay_rate']:.4g} 1/s), also at {MAX_DESIGN_MODES} modes")
+        h = self.hinf
+        if st.objective == "peak":  # the bound certified; the band peak (swept) confirmed below it
+            if h is None or not h.certified:
+                return f"no bounded-real-lemma certificate of the H-infinity bound ({getattr(h, 'status', 'not computed')})"
+            if not self.band_sweep.get("confirmed"):
+                return "the band sweep does not confirm the band peak to 1e-6"
+        elif h is not None and not h.certified:
+            return f"the H-infinity norm is not certified by the bounded-real lemma ({h.status})"
+        elif h is not None and not h.confirmed:
+            return (f"the H-infinity norm is not confirmed: the bounded-real lemma's bound {_num(h.gamma)} m and the"
+                    f" dense sweep's peak {_num(h.sweep)} m differ by {_num(h.relative_gap, '.1e')} (confirmed: <= 1e-6)")
+        if self.errors:
+            stage, message = next(iter(self.errors.items()))
+            return f"{stage} could not be computed ({message})"
+        return None
 
     @property
     def succeeded(self) -> bool:
-        """Solved, certified at the requested margin, and stable on the full-order model (no
-        spillover into the modes the design model left out): what ``acld-opt design`` exits 0 on.
-        (hinf: the bounded-real lemma's bound certified and confirmed by the sweep, too.)"""
-        if self.settings.objective == "peak":  # the bound certified; the band peak (swept) confirmed below it
-            hinf_ok = self.hinf is not None and self.hinf.certified and bool(self.band_sweep.get("confirmed"))
-        else:
-            hinf_ok = self.hinf is None or (self.hinf.certified and self.hinf.confirmed)
-        return bool(self.solution.success and self.certificate.certified and not self.spillover and hinf_ok)
+        """No :attr:`failure`: what ``acld-opt design`` exits 0 on."""
+        return self.failure is None
 
     @property
     def spillover(self) -> bool:
@@ -473,7 +550,7 @@ class DesignReport:
             "gains": s.gains(), "gain_units": (s.gain_units() if hasattr(s, "gain_units") else
                                                {k: GAIN_UNITS.get(k, "1/state") for k in s.gains()}),
             "objective": _finite(s.objective), "objective_units": OBJECTIVE_UNITS[self.settings.objective],
-            "success": s.success, "status": s.status, "design_succeeded": self.succeeded,
+            "success": self.succeeded, "failure": self.failure, "solver_success": s.success, "status": s.status,
             "iterations": s.iterations, "solve_time_s": s.solve_time, "max_time_s": self.settings.max_time,
             "requested_alpha": self.settings.alpha,
             "certified": self.certificate.certified, "decay_margin": self.certificate.alpha,
@@ -486,14 +563,15 @@ class DesignReport:
             "simulation_relative_error": None if self.simulation is None else self.simulation.relative_error,
             "full_model_decay_rate": self.full_model.get("decay_rate"),
             "design_modes_spilled_over": list(self.enlarged_from),
-            "lqr_objective": self.lqr.get("h2_cost") if self.settings.objective == "h2" else None,
-            "lqg_objective": self.lqg.get("h2_cost") if self.settings.objective == "h2" else None,
+            "lqr_objective": self.lqr.get("h2_cost") if self.settings.objective == "h2" and self.lqr else None,
+            "lqg_objective": self.lqg.get("h2_cost") if self.settings.objective == "h2" and self.lqg else None,
             "collocation_bound": self.collocation_bound,
             "efficiency": (None if self.collocation_bound is None or not np.isfinite(s.objective)
                            else self.collocation_bound / s.objective),
             "thesis_scheme_kg_opt": self.thesis_scheme_kg_opt,
             "thesis_scheme_label": self.thesis_label,
-            "plots": self.plots,
+            "plots": self.plots, "not_computed": dict(self.errors),
+            "linear_theory": [c.to_dict() for c in self.linear_theory],
             **self._deployment(),
         }  # fmt: skip
 
@@ -535,9 +613,10 @@ class DesignReport:
         d = self.to_dict()
         unit = OBJECTIVE_UNITS[st.objective]
         verdict = "solved" if s.success else "FAILED"
+        failure = self.failure
         lines = [
             f"{self.problem}: {st.objective} objective, {st.law} feedback eps = -K y (K signed),"
-            f" design model with {st.n_modes} modes" + ("" if self.succeeded else "  -- DESIGN FAILED"),
+            f" design model with {st.n_modes} modes" + ("" if failure is None else f"  -- DESIGN FAILED: {failure}"),
             f"  {_objective_definition(self)}",
             "  gains: " + ", ".join(f"K[{k}] = {v:.6g} {d['gain_units'][k]}" for k, v in s.gains().items()),
             (f"  objective {_num(s.objective)} {unit} ({verdict}: {s.status}, {s.iterations} iterations,"
@@ -568,10 +647,13 @@ class DesignReport:
         if self.enlarged_from:
             lines.append(f"  design model enlarged: {', '.join(map(str, self.enlarged_from))} modes spilled over"
                          f" (stable on the design model, unstable on the full-order model)")
-        if st.objective == "h2" and self.lqr:
-            lines.append(f"  LQR (full state, python-control): {self.lqr['h2_cost']:.6g} {unit};"
-                         f" LQG ({_w(self.plant) if self.plant else 'w'} measured, {100 * self.lqg['sensor_noise']:g}% sensor noise):"
-                         f" {self.lqg['h2_cost']:.6g} {unit}")
+        if st.objective == "h2" and (self.lqr or self.lqg):
+            lqr = f"{self.lqr['h2_cost']:.6g} {unit}" if self.lqr else "NOT COMPUTED"
+            lqg = (f" ({_w(self.plant) if self.plant else 'w'} measured, {100 * self.lqg['sensor_noise']:g}% sensor noise):"
+                   f" {self.lqg['h2_cost']:.6g} {unit}" if self.lqg else ": NOT COMPUTED")
+            lines.append(f"  LQR (full state, python-control): {lqr}; LQG{lqg}")
+        for stage, why in self.errors.items():
+            lines.append(f"  {stage}: NOT COMPUTED ({why})")
         if self.collocation_bound is not None:
             lines.append(f"  collocation bound: {self.collocation_bound:.6g} {unit} (efficiency {d['efficiency']:.3f};"
                          f" {self.collocation_note})")
@@ -586,7 +668,8 @@ class DesignReport:
             lines.append(f"  actuator limit in closed loop: largest load {a['max_load_amplitude']:.6g} (design"
                          f" {a['design_load_amplitude']:g}) at {a['load_frequency_rad_s']:g} rad/s; simulator there: strain"
                          f" {a['simulated_strain_at_max_load']:.6g} (limit {a['strain_limit']:.6g}); at"
-                         f" {a['overload_factor']:g}x with the strain saturated: tip {a['saturated_tip_m']:.4g} m"
+                         f" {a['overload_factor']:g}x with the strain saturated: {a.get('measured', 'w')} amplitude"
+                         f" {a['saturated_tip_m']:.4g} m"
                          f" (linear {a['linear_tip_at_overload_m']:.4g} m)")
             sat = a.get("saturated_loop")
             if sat is not None:
@@ -608,7 +691,11 @@ class DesignReport:
             nom = row.get("nominal_design_h2")
             nom_text = "not computed" if "nominal_design_h2" not in row else (
                 "UNSTABLE" if nom is None else f"{nom:.6g} ({100 * (nom / row['h2'] - 1):+.2f} % against the robust design)")
-            lines.append(f"    {row['label']}: G2 = {row['g2_pa']:.6g} Pa: robust {row['h2']:.6g} (decay rate"
+            label = row["label"]
+            by_temperature = any(r["label"].startswith("T = ") for r in self.robust)
+            if row.get("nominal_plant") and row.get("temperature_k") is not None and by_temperature:
+                label += f" (T = {row['temperature_k'] - 273.15:.4g} degC)"  # the nominal's, in a temperature set
+            lines.append(f"    {label}: G2 = {_num(row['g2_pa'])} Pa: robust {row['h2']:.6g} (decay rate"
                          f" {row['decay_rate']:.4g} 1/s, certified {'yes' if row.get('certified') else 'NO'});"
                          f" nominal design {nom_text}")
         if self.band_sweep:
@@ -633,6 +720,9 @@ class DesignReport:
                          + ("" if h.confirmed else "  NOT CONFIRMED to 1e-6"))
         for name, v in self.comparison.items():
             lines.append(f"  compared: {name}: {_num(v)} {unit}")
+        beyond = [c for c in self.linear_theory if not c.holds]
+        for c in beyond or self.linear_theory[:1]:  # every response beyond it, else the first (within)
+            lines.append(f"  {c.text()}" + ("" if beyond else f" (and the other {len(self.linear_theory) - 1})"))
         for path in self.plots:
             lines.append(f"  wrote {path}")
         return "\n".join(lines)
@@ -749,12 +839,14 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
     sim = None
     if sol.success and settings.law != "state":
         say("checking the objective with the simulator")
-        sim = simulated_objective(plant, sol)
+        sim = simulated_objective(plant, sol, progress=say)
         if robust is not None:  # the simulator runs the nominal plant: compare with its own h2
             h = robust[robust_set.nominal]["h2"]
             sim = SimulationCheck(sim.value, abs(sim.value - h) / h, f"{sim.method} (nominal plant)")
     base = plant.base or plant  # baselines act on the strain itself
-    lqr, lqg = lqr_baseline(base, settings), lqg_baseline(base, settings)
+    errors = {}
+    lqr = computed(errors, "the LQR baseline", lambda: lqr_baseline(base, settings), {})
+    lqg = computed(errors, "the LQG baseline", lambda: lqg_baseline(base, settings), {})
     if sol.success:
         say("collocation bound")
         bound, note = collocation_bound(base, settings)
@@ -765,11 +857,12 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
     v_per_eps = cl.thickness / abs(cl.d31) if cl is not None and cl.d31 else None
     report = DesignReport(problem.name, settings, sol, cert, sim, full, lqr, lqg, bound, note, kg_opt, label, [],
                           plant, v_per_eps)  # fmt: skip
+    report.errors = errors
     if robust is not None:
         report.robust, report.robust_set = robust, robust_set.what
     if plant.strain_limit is not None and sol.success:
         say("the actuator limit in closed loop (simulator, with saturation past it)")
-        report.actuator = actuator_limit_check(plant, sol)
+        report.actuator = actuator_limit_check(plant, sol, progress=say)
     if settings.objective in ("hinf", "peak") and np.all(np.isfinite(sol.K)):
         from .hinf import brl_norm
 
@@ -785,6 +878,8 @@ def design_report(problem: Problem, settings: DesignSettings, progress=None, plo
             why.append("the certified H-infinity bound is below the band peak")
         if sol.success and why:
             sol.success, sol.status = False, f"{sol.status}; {'; '.join(why)}"
+    if np.all(np.isfinite(sol.K)):
+        report.linear_theory = _design_linear_theory(problem, plant, plant.closed_loop(sol.K), sol.decay_rate)
     if plots:
         report.plots = write_plots(plant, sol, plots, title=_plot_title(report))
     return report
@@ -840,7 +935,50 @@ def _certify_active_margin(A_cl: np.ndarray, alpha: float) -> Certificate:
 def _plot_title(report: DesignReport) -> str:
     gains = ", ".join(f"K[{k}] = {v:.4g} {GAIN_UNITS.get(k, '1/state')}" for k, v in report.solution.gains().items())
     head = "" if report.succeeded else "FAILED: "
-    return f"{head}{report.problem}, {report.settings.objective} / {report.settings.law}: eps = -K y, {gains}"
+    beyond = max((c for c in report.linear_theory if not c.holds), key=lambda c: c.ratio, default=None)
+    note = "" if beyond is None else "\n" + beyond.title_note()
+    return f"{head}{report.problem}, {report.settings.objective} / {report.settings.law}: eps = -K y, {gains}{note}"
+
+
+def impulse_response(A: np.ndarray, b: np.ndarray, c: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """z(t) = c e^{A t} b on the uniform grid ``t`` (the exact one-step map, repeated)."""
+    import scipy.linalg as sla
+
+    step = sla.expm(A * (t[1] - t[0]))
+    x, z = b.copy(), np.empty(t.size)
+    for i in range(t.size):
+        z[i] = c @ x
+        x = step @ x
+    return z
+
+
+def linear_theory_checks(problem: Problem, A_cl: np.ndarray, A_open: np.ndarray, b_d: np.ndarray, c_z: np.ndarray, *,
+                         signal: str, omega: float, first_frequency: float, decay_rate: float, load: str) -> tuple:  # fmt: skip
+    """The deflections a design report shows for its load, each beside small-deflection linear theory
+    (:mod:`acld_opt.analysis.validity`): the closed loop's steady amplitude of ``signal`` (row ``c_z``)
+    at the excitation frequency ``omega`` [rad/s], and the peaks of the impulse responses (open and
+    closed loop) of the response plot. ``A_cl`` may be a compensator's augmented loop (the plant's
+    states first); ``load`` names the load's amplitude with its units."""
+    from ..analysis.validity import deflection_check
+
+    n, m = A_cl.shape[0], A_open.shape[0]
+    b, c = np.r_[b_d, np.zeros(n - m)], np.r_[c_z, np.zeros(n - m)]
+    steady = abs(c @ np.linalg.solve(1j * omega * np.eye(n) - A_cl, b))
+    # the first three periods of mode 1 finely (where the peak is), then the plot's horizon
+    fine = np.linspace(0, 6 * np.pi / first_frequency, 1201)
+    coarse = np.linspace(0, min(10 / max(decay_rate, 1e-9), 400 * np.pi / first_frequency), 2000)
+    peak = {name: max(np.abs(impulse_response(A, bb, cc, t)).max() for t in (fine, coarse))
+            for name, A, bb, cc in (("closed", A_cl, b, c), ("open", A_open, b_d, c_z))}  # fmt: skip
+    return (deflection_check(problem, steady, f"closed-loop |{signal}| under the design load ({load} at {omega:g} rad/s)"),
+            deflection_check(problem, peak["closed"], f"closed-loop peak |{signal}| after the load impulse ({load} s)"),
+            deflection_check(problem, peak["open"], f"open-loop peak |{signal}| after the load impulse ({load} s)"))  # fmt: skip
+
+
+def _design_linear_theory(problem: Problem, plant: DesignPlant, A_cl: np.ndarray, decay_rate: float) -> tuple:
+    return linear_theory_checks(problem, A_cl, plant.closed_loop(np.zeros(plant.C_y.shape[0])), plant.b_d, plant.c_z,
+                                signal=_w(plant), omega=plant.omega_d, first_frequency=plant.first_frequency,
+                                decay_rate=decay_rate,
+                                load=f"{plant.load_amplitude:g} {LOAD_UNITS.get(plant.load_input, '')}")  # fmt: skip
 
 
 def plot_frequencies(plant: DesignPlant, sol: GainSolution, points: int = 600) -> np.ndarray:
@@ -886,7 +1024,6 @@ def write_plots(plant: DesignPlant, sol: GainSolution, directory: str, title: st
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import scipy.linalg as sla
 
     check_plot_directory(directory)
     out = Path(directory)
@@ -914,12 +1051,7 @@ def write_plots(plant: DesignPlant, sol: GainSolution, directory: str, title: st
     # 10 closed-loop time constants, at most 200 periods of mode 1 (a failed design may barely decay)
     t = np.linspace(0, min(10 / max(sol.decay_rate, 1e-9), 400 * np.pi / plant.first_frequency), 2000)
     for K, label in ((zero, "open loop"), (sol.K, "closed loop")):
-        step = sla.expm(plant.closed_loop(K) * (t[1] - t[0]))
-        x, z = plant.b_d.copy(), []
-        for _ in t:
-            z.append(plant.c_z @ x)
-            x = step @ x
-        ax.plot(t, z, label=label)
+        ax.plot(t, impulse_response(plant.closed_loop(K), plant.b_d, plant.c_z, t), label=label)
     ax.set_xlabel("t [s]"), ax.set_ylabel(f"{_w(plant)} after a load impulse [m]"), ax.legend()
     keep(fig, ax)
     fig, ax = plt.subplots()
@@ -944,6 +1076,14 @@ def _dynamic_report(problem: Problem, settings: DesignSettings, plant: DesignPla
 
     if plots:
         raise ValueError(f"--plots: not available for the dynamic law {settings.law!r} yet")
+    from .compensators import compensator_order
+
+    order = compensator_order(settings.law)
+    if order is not None and order > plant.n:
+        raise ValueError(f"law: {settings.law} exceeds the {plant.n} states of the {settings.n_modes}-mode design model:"
+                         " the h2-optimal output feedback (LQG) has the plant's order, so a higher one only adds"
+                         " parameters the NLP cannot resolve; use order:K with K <= the design model's states"
+                         " (--design-modes enlarges it)")  # fmt: skip
     say(f"optimising the {settings.law} compensator ({settings.objective}) with IPOPT on the augmented loop")
     sol = optimise_compensator(plant, settings, progress=say)
     Acl = closed_loop(plant, sol.controller)
@@ -955,7 +1095,9 @@ def _dynamic_report(problem: Problem, settings: DesignSettings, plant: DesignPla
     if sol.success and settings.objective == "h2":
         say("checking the objective with the simulator (simulate.lti law)")
         sim = simulated_compensator_objective(plant, sol)
-    lqr, lqg = lqr_baseline(plant, settings), lqg_baseline(plant, settings)
+    errors = {}
+    lqr = computed(errors, "the LQR baseline", lambda: lqr_baseline(plant, settings), {})
+    lqg = computed(errors, "the LQG baseline", lambda: lqg_baseline(plant, settings), {})
     comparison = {}
     for law in ("displacement", "velocity", "pd"):
         st = dataclasses.replace(settings, law=law)
@@ -967,12 +1109,32 @@ def _dynamic_report(problem: Problem, settings: DesignSettings, plant: DesignPla
             comparison[f"static {law}"] = None
             say(f"static {law}: {exc}")
     if settings.objective == "h2":
-        comparison["LQR (full state)"] = lqr["h2_cost"]
-        comparison["LQG (w measured, 1% noise)"] = lqg["h2_cost"]
+        comparison["LQR (full state)"] = lqr.get("h2_cost")
+        comparison["LQG (w measured, 1% noise)"] = lqg.get("h2_cost")
     cl = problem.constraining_layer
     v_per_eps = cl.thickness / abs(cl.d31) if cl is not None and cl.d31 else None
-    return DesignReport(problem.name, settings, sol, cert, sim, full, lqr, lqg, None,
-                        "not computed for dynamic laws", None, None, [], plant, v_per_eps, (), comparison)  # fmt: skip
+    report = DesignReport(problem.name, settings, sol, cert, sim, full, lqr, lqg, None,
+                          "not computed for dynamic laws", None, None, [], plant, v_per_eps, (), comparison)  # fmt: skip
+    report.errors = errors
+    if np.all(np.isfinite(Acl)):
+        report.linear_theory = _design_linear_theory(problem, plant, Acl, -np.max(np.linalg.eigvals(Acl).real))
+    return report
+
+
+#: What a numerical step of the report may raise when it breaks down on a plant (a Riccati solver's
+#: reordering, a Cholesky factor, a singular solve): the step gave no answer, the input was valid.
+NUMERICAL_ERRORS = (np.linalg.LinAlgError, ValueError, ArithmeticError)
+
+
+def computed(errors: dict, stage: str, compute, default=None):
+    """``compute()``, or ``default`` with ``errors[stage]`` the one-line reason when it breaks down
+    numerically (:data:`NUMERICAL_ERRORS`): the report then says so and the design is not a result
+    (:attr:`DesignReport.failure`), instead of the run ending on the solver's message alone."""
+    try:
+        return compute()
+    except NUMERICAL_ERRORS as exc:
+        errors[stage] = f"{type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
+        return default
 
 
 def simulated_compensator_objective(plant, sol):

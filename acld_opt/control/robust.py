@@ -62,20 +62,29 @@ def robust_problems(problem: Problem, g2_percent: float | None = None, robust: R
     (nominal_label, nominal), rest = pairs[0], pairs[1:]
     m = (len(rest) + 1) // 2
     ordered = rest[:m] + [(nominal_label, nominal)] + rest[m:]
-    return PlantSet([lab for lab, _ in ordered], [q for _, q in ordered], m, describe(robust))
+    return PlantSet([lab for lab, _ in ordered], [q for _, q in ordered], m, describe(robust, problem))
 
 
-def describe(robust: Robust) -> str:
-    """The set in words, for the report's progress line and JSON."""
+def describe(robust: Robust, problem: Problem | None = None) -> str:
+    """The set in words, for the report's progress line and JSON: the temperatures as asked for, and
+    whether the nominal plant is one of them (its core's temperature) or added to them."""
+    from ..problem.robust import nominal_temperature
+
     parts = []
+    T0 = None if problem is None else nominal_temperature(problem)
     if robust.temperatures:
         t = [T - 273.15 for T in robust.temperatures]
-        parts.append(f"{len(t)} core temperature(s) {min(t):.4g}..{max(t):.4g} degC")
+        parts.append(f"{len(t)} core temperature(s) {', '.join(f'{x:.4g}' for x in t)} degC")
+        if T0 is not None and any(abs(T - T0) <= 1e-9 for T in robust.temperatures):
+            parts[-1] += f" ({T0 - 273.15:.4g} degC: the nominal plant)"
     if robust.box:
         parts.append("box " + ", ".join(f"{k} +-{p:g} %" for k, p in robust.box) + " (every corner)")
     if robust.problem_files:
         parts.append("problem files " + ", ".join(robust.problem_files))
-    return "; ".join(parts) + " and the nominal plant"
+    nominal = "the nominal plant" + ("" if T0 is None or not robust.temperatures else f" (T = {T0 - 273.15:.4g} degC)")
+    if robust.temperatures and T0 is not None and any(abs(T - T0) <= 1e-9 for T in robust.temperatures):
+        return "; ".join(parts) + (f" and {nominal}" if robust.box or robust.problem_files else "")
+    return "; ".join(parts) + f" and {nominal}"
 
 
 def check_settings(settings: DesignSettings) -> None:
@@ -101,12 +110,15 @@ def comparison_rows(plant_set: PlantSet, plants, robust_rows: list[dict], K_nomi
     """The per-plant table of a robust design: its label, the robust design's row (from
     ``optimise_robust``, with ``certified``) and the nominal design's h2, decay rate and stability on
     the same plant (``K_nominal``: the nominal plant's own optimum; None when it failed)."""
+    from ..problem.robust import nominal_temperature
+
     nominal = evaluate_on_set(plants, K_nominal, settings) if K_nominal is not None else [None] * len(plants)
     out = []
     for i, (label, q, row, nom) in enumerate(zip(plant_set.labels, plant_set.problems, robust_rows, nominal)):
         core = q.core
+        T = nominal_temperature(q)  # a shifted core's (a patch's too; its shift law's reference if none given)
         r = {**row, "label": label, "nominal_plant": i == plant_set.nominal,
-             "temperature_k": None if core is None else core.temperature}  # fmt: skip
+             "temperature_k": T if T is not None else (None if core is None else core.temperature)}  # fmt: skip
         if nom is not None:
             r.update({"nominal_design_h2": nom["h2"], "nominal_design_decay_rate": nom["decay_rate"],
                       "nominal_design_stable": nom["stable"]})  # fmt: skip

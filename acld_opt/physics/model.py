@@ -14,6 +14,13 @@ of the problem file a zero value or slope of one field at one end, whatever
 the layer thicknesses: s(0) = 0 for a clamped layer root, s(L) = 0 for a layer
 tied to the tip body or wall.
 
+Point loads and sensors. A point force jumps the shear resultant where it acts, and one polynomial over
+the span resolves that kink only algebraically. Where the load (``[excitation] position``) or a sensor
+(``[beam] sensor_position``, ``[[sensor]]``) lies inside the span, every field's basis is cut there
+(:class:`acld_opt.physics.basis.SegmentedBasis`: polynomials per segment, w C1 and the axial fields C0
+across the cut; ``Layout.breaks``), as the patch model cuts at patch ends. Without such a point (a
+cantilever loaded and measured at the tip, as every bundled problem) the basis is the global one.
+
 Inputs (columns of B, generalised forces per unit input): ``strain`` (piezo
 induced strain eps [-]), ``tip_force`` [N], ``line_load`` (uniform, [N/m]),
 ``tip_moment`` [N m], and ``voltage`` [V] where the problem gives d31 (eps =
@@ -35,7 +42,7 @@ import numpy as np
 
 from ..problem.schema import Problem, ProblemError, load_position, sensor_position
 from . import piecewise
-from .basis import RitzBasis, gauss_points, ritz_basis
+from .basis import RitzBasis, SegmentedBasis, gauss_points, ritz_basis, segmented_basis, segmented_count
 from .eigen import complex_modes
 from .piezo import moment_constant
 
@@ -96,22 +103,46 @@ def field_constraints(problem: Problem) -> dict[str, tuple[str, ...]]:
 
 @dataclass(frozen=True)
 class Layout:
-    """Which fields the model has, their end conditions and basis size."""
+    """Which fields the model has, their end conditions and basis size; ``breaks``: x/L of the interior
+    load and sensor points where the basis is cut (:func:`acld_opt.physics.piecewise.point_breaks`;
+    empty: one polynomial basis over the span, ``n`` functions per field)."""
 
     constraints: tuple[tuple[str, tuple[str, ...]], ...]
     n: int
     axial_inertia: bool
     core_stiffness: bool = False  # the core's own extension and bending (a core with a Young's modulus)
     free_under_core: bool = False  # a [free_layer] on the base's other face of a treated beam
+    breaks: tuple[float, ...] = ()
 
     @property
     def fields(self) -> tuple[str, ...]:
         return tuple(name for name, _ in self.constraints)
 
+    @staticmethod
+    def smoothness(name: str) -> int:
+        """2 for w (C1 across a break: value and slope), 1 for the axial fields and the slip (C0)."""
+        return 2 if name == "w" else 1
+
+    def size(self, name: str, n: int | None = None) -> int:
+        """Functions of field ``name`` in a model of size ``n`` (default the build's): n without breaks."""
+        n = self.n if n is None else n
+        if not self.breaks:
+            return n
+        c = len(dict(self.constraints)[name])
+        return segmented_count(self.n, c, self.smoothness(name), self.breaks, n)
+
     def slices(self, n: int | None = None) -> dict[str, slice]:
         """Coordinate ranges of each field in q when only ``n`` functions are kept."""
-        n = self.n if n is None else n
-        return {f: slice(i * self.n, i * self.n + n) for i, f in enumerate(self.fields)}
+        out, start = {}, 0
+        for f in self.fields:
+            out[f] = slice(start, start + self.size(f, n))
+            start += self.size(f)
+        return out
+
+    def basis(self, name: str) -> RitzBasis | SegmentedBasis:
+        """The Ritz functions of field ``name`` on [0, 1] (x/L)."""
+        c = dict(self.constraints)[name]
+        return segmented_basis(self.n, c, self.breaks, self.smoothness(name)) if self.breaks else ritz_basis(self.n, c)
 
 
 class _Symbolic:
@@ -119,16 +150,22 @@ class _Symbolic:
 
     def __init__(self, layout: Layout):
         self.layout = layout
-        n = layout.n
-        self.bases: dict[str, RitzBasis] = {f: ritz_basis(n, c) for f, c in layout.constraints}
-        nq = n * len(layout.fields)
+        self.bases: dict[str, RitzBasis | SegmentedBasis] = {f: layout.basis(f) for f in layout.fields}
+        nq = sum(b.size for b in self.bases.values())
         self.q = ca.MX.sym("q", nq)
         self.qd = ca.MX.sym("qd", nq)
         self.u = ca.MX.sym("u", len(INPUTS))
         self.p = ca.MX.sym("p", len(PARAMETERS))
         P = dict(zip(PARAMETERS, ca.vertsplit(self.p)))
         self.parameter_names, self.raw_inputs = PARAMETERS, INPUTS
-        xg, wg = gauss_points(max(b.degree for b in self.bases.values()) + 2)
+        points = max(b.degree for b in self.bases.values()) + 2
+        # On a cut basis: as many points on each segment (every basis shares the segments).
+        xg, wg = self.bases["w"].quadrature(points) if layout.breaks else gauss_points(points)
+        # A cut basis is assembled on its local (sparse) functions; its matrices are then transformed to
+        # the basis's own functions, q_local = T q (SegmentedBasis.transform, block diagonal over fields).
+        blocks = [b.transform if getattr(b, "transform", None) is not None else np.eye(b.size)
+                  for b in self.bases.values()]  # fmt: skip
+        self.transform = _block_diagonal(blocks) if layout.breaks else None
         energies = self._energies(P, xg, wg)
         self.energy_function = ca.Function(
             "energies", [self.q, self.qd, self.u, self.p], [energies[k] for k in ENERGIES],
@@ -161,14 +198,17 @@ class _Symbolic:
 
     def evaluate(self, params: dict[str, float]) -> dict[str, np.ndarray]:
         """The matrices at parameter values ``params``."""
-        return {k: np.array(v) for k, v in zip(self.matrix_names, self.matrix_function(self.pvec(params)))}
+        mats = {k: np.array(v) for k, v in zip(self.matrix_names, self.matrix_function(self.pvec(params)))}
+        return _transformed(mats, self.transform)
 
     # -- fields at the quadrature points -----------------------------------------
     def _field(self, name: str, xi, L, derivative: int = 0, rate: bool = False):
         """d^k(field)/dx^k at ``xi`` as CasADi expressions (of q, or of qd if rate)."""
         sl = self.layout.slices()[name]
         coords = (self.qd if rate else self.q)[sl]
-        phi = ca.DM(self.bases[name].evaluate(xi, derivative))
+        # a cut basis's local functions are zero off their segments: a sparse matrix keeps the graph small
+        basis = self.bases[name]
+        phi = ca.sparsify(ca.DM(basis.local(xi, derivative))) if self.layout.breaks else ca.DM(basis.evaluate(xi, derivative))
         return ca.mtimes(phi, coords) / L**derivative
 
     def _energies(self, P, xg, wg):
@@ -359,7 +399,8 @@ class BeamModel:
             return cls(problem, n, layout, params, _scaled(mats, scale), None, scale)
         core_stiffness = bool(problem.has_treatment and problem.core.young_ratio)
         layout = Layout(tuple(field_constraints(problem).items()), n, problem.discretisation.axial_inertia,
-                        core_stiffness, bool(problem.has_treatment and problem.free_layer is not None))
+                        core_stiffness, bool(problem.has_treatment and problem.free_layer is not None),
+                        piecewise.point_breaks(problem))
         params = parameter_values(problem)
         return cls(problem, n, layout, params, _symbolic(layout).evaluate(params))
 
@@ -390,9 +431,9 @@ class BeamModel:
             keep = np.array([where[int(c)] for c in idx], dtype=int)
         else:
             full = self.layout.slices()
-            local = _compact_slices(self.fields, self.n_modes)
-            keep = np.concatenate([np.arange(local[f].start, local[f].start + n) for f in self.fields])
-            idx = np.concatenate([np.arange(full[f].start, full[f].start + n) for f in self.fields])
+            local, size = _compact_slices(self.layout, self.n_modes), self.layout.size
+            keep = np.concatenate([np.arange(local[f].start, local[f].start + size(f, n)) for f in self.fields])
+            idx = np.concatenate([np.arange(full[f].start, full[f].start + size(f, n)) for f in self.fields])
         mats = {k: _rows(k, v, keep) for k, v in self.matrices.items()}
         return BeamModel(self.problem, n, self.layout, self.params, mats, idx, self.coordinate_scale)
 
@@ -418,7 +459,7 @@ class BeamModel:
         """Coordinates of one field in q (full-length models; a patch model's fields interleave nodes)."""
         if self.piecewise:
             raise ValueError("field_slice: a [[patch]] model's fields are not contiguous in q; use field_mask")
-        return _compact_slices(self.fields, self.n_modes)[name]
+        return _compact_slices(self.layout, self.n_modes)[name]
 
     def field_mask(self, name: str) -> np.ndarray:
         """True at the coordinates of field ``name`` (w, u3, s or s1..sN)."""
@@ -561,7 +602,8 @@ class BeamModel:
         if name not in self.fields:
             raise ValueError(f"field: {name!r} is not a field of this model ({', '.join(self.fields)})")
         basis = self.symbolic.bases[name]
-        rows[:, self.field_slice(name)] = basis.evaluate(x / L, derivative)[:, : self.n_modes] / L**derivative
+        kept = self.layout.size(name, self.n_modes)
+        rows[:, self.field_slice(name)] = basis.evaluate(x / L, derivative)[:, :kept] / L**derivative
         return rows
 
     def energies(self, q, qd, u=None) -> dict[str, float]:
@@ -574,6 +616,8 @@ class BeamModel:
         full_qd[self.coordinate_indices] = qd
         if self.coordinate_scale is not None:
             full_q, full_qd = full_q * self.coordinate_scale, full_qd * self.coordinate_scale
+        if not self.piecewise and self.symbolic.transform is not None:  # a cut basis: its local functions'
+            full_q, full_qd = self.symbolic.transform @ full_q, self.symbolic.transform @ full_qd
         uu = np.zeros(len(self.symbolic.raw_inputs)) if u is None else np.asarray(u, dtype=float)
         out = self.symbolic.energy_function(full_q, full_qd, uu, self.symbolic.pvec(self.params))
         return {k: float(v) for k, v in zip(ENERGIES, out)}
@@ -593,6 +637,8 @@ class BeamModel:
             raw[name] = col.reshape(-1, nfull).T  # CasADi's vec is column-major
         if self.piecewise:
             raw = _scaled(_split_patch_inputs(raw), self.coordinate_scale)
+        else:
+            raw = _transformed(raw, sym.transform)
         return {k: _rows(k, v, idx) for k, v in raw.items()}
 
 
@@ -629,13 +675,40 @@ def _scaled(mats: dict[str, np.ndarray], scale: np.ndarray | None) -> dict[str, 
             for k, v in mats.items()}  # fmt: skip
 
 
+def _transformed(mats: dict[str, np.ndarray], T: np.ndarray | None) -> dict[str, np.ndarray]:
+    """The matrices in coordinates q with q_graph = T q (None: the same); the square ones, symmetric in
+    the graph, symmetric to the last bit here too."""
+    if T is None:
+        return mats
+    out = {}
+    for k, v in mats.items():
+        out[k] = T.T @ v if k in ("B", "B_patch") else T.T @ v @ T
+        if k not in ("B", "B_patch"):
+            out[k] = 0.5 * (out[k] + out[k].T)
+    return out
+
+
+def _block_diagonal(blocks) -> np.ndarray:
+    n = sum(b.shape[0] for b in blocks)
+    out, i = np.zeros((n, n)), 0
+    for b in blocks:
+        out[i : i + b.shape[0], i : i + b.shape[0]] = b
+        i += b.shape[0]
+    return out
+
+
 def _rows(name: str, matrix: np.ndarray, keep: np.ndarray) -> np.ndarray:
     """A matrix restricted to the coordinates ``keep`` (rows only for the input matrices)."""
     return matrix[keep, :] if name in ("B", "B_patch") else matrix[np.ix_(keep, keep)]
 
 
-def _compact_slices(fields: tuple[str, ...], n: int) -> dict[str, slice]:
-    return {f: slice(i * n, (i + 1) * n) for i, f in enumerate(fields)}
+def _compact_slices(layout: Layout, n: int) -> dict[str, slice]:
+    """Coordinate ranges of each field in a model of size ``n`` (its fields one after another)."""
+    out, start = {}, 0
+    for f in layout.fields:
+        out[f] = slice(start, start + layout.size(f, n))
+        start = out[f].stop
+    return out
 
 
 def build_model(problem: Problem, n_modes: int | None = None) -> BeamModel:

@@ -21,6 +21,16 @@ segment ends (patch starts and ends) and every thickness are symbolic parameters
 sensitivities to the geometry come by AD (a slope unknown enters each segment scaled by its
 symbolic length).
 
+Point loads and sensors (:func:`point_breaks`). A point force jumps the shear resultant where it acts,
+so the response is only piecewise smooth there; the layout cuts a segment at every interior load and
+sensor position as at a patch end (a patch cut so carries its slip across the cut, C0: nodal values
+and bubbles on each part). Such a node sits at a fixed fraction of the patch-end segment it cuts, so
+it follows the patch ends (start_k, end_k) and never reorders the layout. Its unknowns are
+hierarchical (:func:`acld_opt.physics.basis.hierarchy`): the surplus of w, w_x, u3 (and the slip)
+there over the interpolant of its two parent nodes, so a cut close to a node or to the free end makes
+no near-null pair of unknowns (a nodal basis there loses (l/L)^3 to round-off). The full-length model cuts
+its polynomial basis at the same points (:class:`acld_opt.physics.basis.SegmentedBasis`).
+
 Parameters: the beam's (``E3, h3, rho3, L, b, Mt, Jt, eta3``) and, per patch k = 1..N,
 ``E1_k, h1_k, rho1_k, G2_k, eta_k, h2_k, rho2_k, omega_ref_k, start_k, end_k``. Raw inputs:
 ``strain`` (every patch driven together), ``tip_force``, ``line_load``, ``tip_moment``, then
@@ -36,16 +46,46 @@ import casadi as ca
 import numpy as np
 from numpy.polynomial import polynomial as poly
 
-from ..problem.schema import Problem
-from .basis import gauss_points, ritz_basis
+from ..problem.schema import Problem, load_position, sensor_position
+from .basis import HATS as _HATS
+from .basis import HERMITE as _HERMITE
+from .basis import SEGMENT_DEFICIT, gauss_points, hierarchy, ritz_basis, segment_deficit  # noqa: F401 (re-exported)
 
 BEAM_PARAMETERS = ("E3", "h3", "rho3", "L", "b", "Mt", "Jt", "eta3")
 PATCH_PARAMETERS = ("E1", "h1", "rho1", "G2", "eta", "h2", "rho2", "omega_ref", "start", "end")
 BASE_INPUTS = ("strain", "tip_force", "line_load", "tip_moment")
 
-# Hermite cubics on [0, 1] (power coefficients): value at 0, slope at 0, value at 1, slope at 1.
-_HERMITE = (np.array([1.0, 0, -3, 2]), np.array([0, 1.0, -2, 1]), np.array([0, 0, 3.0, -2]), np.array([0, 0, -1.0, 1]))
-_HATS = (np.array([1.0, -1.0]), np.array([0.0, 1.0]))
+#: A load or sensor point closer than this fraction of L to a beam end, a patch end or another point
+#: joins it. The shear jump a distance d from a cut costs, on a pinned-pinned strip driven at midspan,
+#: 8e-11 of the response at d = 1e-5 L (4e-8 at 1e-4 L, 1e-6 at 3e-4 L, 3e-5 at 1e-3 L: a cut must sit
+#: on the point). The hierarchical cut unknowns keep the short segments this leaves well conditioned
+#: (a cut 1.5e-5 L from a patch end or the free tip: 2e-10).
+MIN_BREAK = 1e-5
+
+
+def point_positions(problem: Problem) -> tuple[float, ...]:
+    """x [m] of the points where a point force acts or a point sensor measures: the load
+    (:func:`acld_opt.problem.schema.load_position`, the ``point_force`` input), the sensor
+    (``[beam] sensor_position``, the ``sensor_*`` outputs) and every ``[[sensor]]``, in that order."""
+    return (load_position(problem), sensor_position(problem), *(se.position for se in problem.sensors))
+
+
+def interior_points(problem: Problem, nodes=()) -> tuple[float, ...]:
+    """The :func:`point_positions` [m] that cut the basis, sorted: those more than MIN_BREAK L from
+    the beam ends, from ``nodes`` (patch ends) and from an earlier point (the load wins)."""
+    L = problem.beam.length
+    taken, out = [0.0, L, *nodes], []
+    for x in point_positions(problem):
+        if all(abs(x - y) > MIN_BREAK * L for y in taken):
+            taken.append(x)
+            out.append(float(x))
+    return tuple(sorted(out))
+
+
+def point_breaks(problem: Problem) -> tuple[float, ...]:
+    """x/L of the interior load and sensor points of a full-length model (:func:`interior_points`)."""
+    L = problem.beam.length
+    return tuple(x / L for x in interior_points(problem))
 
 
 def patch_parameter(name: str, k: int) -> str:
@@ -80,12 +120,17 @@ def parameter_values(problem: Problem) -> dict[str, float]:
 class PiecewiseLayout:
     """The structure of a patch model: segments, end conditions and the basis size.
 
-    ``segments``: per segment, the patch index (0-based) it carries or -1 for the bare base;
+    ``segments``: per segment, the patch index (0-based) it carries or -1 for the bare base (a patch or
+    gap cut at a load or sensor point is two or more segments in a row);
     ``w_fixed`` / ``u_fixed``: nodal unknowns removed by the supports, as (node, "W"|"T"|"U");
     ``slip``: per patch, the end conditions of its slip field; ``n``: as in the full-length model, for
     a segment as long as the beam; ``deficits``: how many functions fewer each segment has
     (:func:`segment_deficit`); ``c_w``, ``c_u``: the support conditions of w and u3 (the full-length
-    model's degree n + c - 1).
+    model's degree n + c - 1); ``structure``: the segments between patch ends alone (empty: no cuts, the
+    same as ``segments``) and ``cuts``: per node, (a, t) with x = X_a + t (X_{a+1} - X_a) on the patch-end
+    nodes X (t = 0: the patch-end node a itself); ``parents``: per cut node, (node, left, right, s) of
+    :func:`acld_opt.physics.basis.hierarchy` (its unknowns are its surplus over the interpolant of the
+    parents at x_left + s (x_right - x_left)).
     """
 
     segments: tuple[int, ...]
@@ -96,6 +141,9 @@ class PiecewiseLayout:
     deficits: tuple[int, ...]
     c_w: int
     c_u: int
+    structure: tuple[int, ...] = ()
+    cuts: tuple[tuple[int, float], ...] = ()
+    parents: tuple[tuple[int, int, int, float], ...] = ()
 
     def order(self, j: int, n: int | None = None) -> int:
         """Functions per field on segment j in a model of size ``n`` (default the build's)."""
@@ -109,7 +157,30 @@ class PiecewiseLayout:
         return max(self.order(j, n) + self.c_u - 2, 0)
 
     def slip_functions(self, k: int, n: int | None = None) -> int:
+        """Ritz functions of the slip of a patch on one segment (an uncut patch)."""
         return self.order(self.segments.index(k), n)
+
+    def patch_segments(self, k: int) -> tuple[int, ...]:
+        """The segments patch ``k`` (0-based) covers: one, or more where a point cuts it."""
+        return tuple(j for j, s in enumerate(self.segments) if s == k)
+
+    def is_cut(self, k: int) -> bool:
+        return len(self.patch_segments(k)) > 1
+
+    def slip_bubbles(self, j: int, n: int | None = None) -> int:
+        """Bubbles of a cut patch's slip on its segment j (degree order + c_s - 1, as an uncut slip's)."""
+        return max(self.order(j, n) + len(self.slip[self.segments[j]]) - 2, 0)
+
+    def slip_nodes(self, k: int) -> tuple[int, ...]:
+        """The nodes carrying a nodal value of a cut patch's slip (its layer-end conditions remove the
+        first with a clamped root, the last with a tied tip)."""
+        js = self.patch_segments(k)
+        nodes = list(range(js[0], js[-1] + 2))
+        if "v0" in self.slip[k]:
+            nodes.remove(js[0])
+        if "v1" in self.slip[k]:
+            nodes.remove(js[-1] + 1)
+        return tuple(nodes)
 
     @property
     def n_patches(self) -> int:
@@ -133,7 +204,12 @@ class PiecewiseLayout:
         out += [("w_b", j, k) for j in range(len(self.segments)) for k in range(self.w_bubbles(j))]
         out += [("u3", j, -1) for j in range(nodes) if (j, "U") not in self.u_fixed]
         out += [("u3_b", j, k) for j in range(len(self.segments)) for k in range(self.u_bubbles(j))]
-        out += [(f"s{k + 1}", k, i) for k in range(self.n_patches) for i in range(self.slip_functions(k))]
+        for k in range(self.n_patches):
+            if self.is_cut(k):  # nodal values at the patch's nodes, then bubbles on each of its segments
+                out += [(f"s{k + 1}", j, -1) for j in self.slip_nodes(k)]
+                out += [(f"s{k + 1}_b", j, i) for j in self.patch_segments(k) for i in range(self.slip_bubbles(j))]
+            else:
+                out += [(f"s{k + 1}", k, i) for i in range(self.slip_functions(k))]
         return tuple(out)
 
     def kept(self, n: int) -> np.ndarray:
@@ -143,7 +219,9 @@ class PiecewiseLayout:
                 return self.w_bubbles(j, n)
             if f == "u3_b":
                 return self.u_bubbles(j, n)
-            return self.slip_functions(j, n)  # a slip: j is its patch
+            if f.endswith("_b"):  # a cut patch's slip bubble: j is its segment
+                return self.slip_bubbles(j, n)
+            return self.slip_functions(j, n)  # an uncut patch's slip: j is its patch
 
         keep = [i for i, (f, j, k) in enumerate(self.coordinates) if k < 0 or k < limit(f, j)]
         return np.array(keep, dtype=int)
@@ -165,6 +243,28 @@ def piecewise_layout(problem: Problem, n: int) -> PiecewiseLayout:
         x = pa.end
     if x < L * (1 - 1e-12):
         segments.append(-1)
+    ends = np.r_[0.0, [problem.patches[k].end if k >= 0 else np.nan for k in segments]]
+    for j, k in enumerate(segments):  # a bare segment ends where the next patch starts (or at L)
+        if k < 0:
+            ends[j + 1] = problem.patches[segments[j + 1]].start if j + 1 < len(segments) else L
+    structure, cuts, cut_ends = tuple(segments), [(0, 0.0)], [0.0]
+    points = interior_points(problem, ends)
+    segments = []
+    for a, k in enumerate(structure):  # cut each patch-end segment at the load and sensor points inside it
+        for x in [x for x in points if ends[a] < x < ends[a + 1]]:
+            segments.append(k)
+            cuts.append((a, (x - ends[a]) / (ends[a + 1] - ends[a])))
+            cut_ends.append(x)
+        segments.append(k)
+        cuts.append((a + 1, 0.0))
+        cut_ends.append(ends[a + 1])
+    parents = []
+    if not points:
+        structure, cuts = (), []
+    else:  # the cut nodes of each patch-end segment, hierarchically between its two ends
+        ends_at = [i for i, (_, t) in enumerate(cuts) if t == 0.0]
+        for i0, i1 in zip(ends_at, ends_at[1:]):
+            parents += [(i0 + i, i0 + left, i0 + right, t) for i, left, right, t in hierarchy(cut_ends[i0 : i1 + 1])]
     last = len(segments)
     supports = problem.beam.supports
     w_fixed = {"clamped-free": ((0, "W"), (0, "T")), "pinned-pinned": ((0, "W"), (last, "W")),
@@ -174,30 +274,14 @@ def piecewise_layout(problem: Problem, n: int) -> PiecewiseLayout:
     for pa in problem.patches:
         cl = pa.constraining_layer
         slip.append((("v0",) if cl.root == "clamped" else ()) + (("v1",) if cl.tip == "tied" else ()))
-    ends = np.r_[0.0, [problem.patches[k].end if k >= 0 else np.nan for k in segments]]
-    for j, k in enumerate(segments):  # a bare segment ends where the next patch starts (or at L)
-        if k < 0:
-            ends[j + 1] = problem.patches[segments[j + 1]].start if j + 1 < len(segments) else L
-    deficits = tuple(segment_deficit(float(f)) for f in np.diff(ends) / L)
+    deficits = tuple(segment_deficit(float(f)) for f in np.diff(cut_ends) / L)
     return PiecewiseLayout(tuple(segments), w_fixed, u_fixed, tuple(slip), n, deficits,
-                           len(w_fixed), len(u_fixed))  # fmt: skip
+                           len(w_fixed), len(u_fixed), structure, tuple(cuts), tuple(parents))  # fmt: skip
 
 
-#: Functions per field a segment of vanishing length has fewer than one as long as the beam.
-SEGMENT_DEFICIT = 8
-
-
-def segment_deficit(fraction: float) -> int:
-    """How many functions per field fewer than n a segment of ``fraction`` L gets: 0 on a segment as long
-    as the beam (the full-length model's basis), floor(8 (1 - sqrt(fraction))) on shorter ones (4 at a
-    quarter of L, 6 at a twentieth). A fixed offset, not a fraction of n, so that every segment gains
-    the same functions when n grows: the convergence check (``converged_n_modes``, n against n + 2)
-    then sees every segment's error, where a per-segment floor would hide a short segment's. Why fewer:
-    a short segment resolves the same wavelengths with a lower degree. Measured: the five patch
-    layouts of tests/test_galerkin_vs_exact.py stay within 1.3e-8 of the exact solution at their
-    converged n; at n = 10 the two-patch beam has 66 unknowns instead of 100, three patches 87 instead
-    of 150."""
-    return math.floor(SEGMENT_DEFICIT * (1.0 - math.sqrt(min(max(fraction, 0.0), 1.0))) + 1e-9)
+def _hermite_at(s: float) -> tuple[list[float], list[float]]:
+    """Values and slopes (per unit tau) of the four Hermite cubics at tau = s."""
+    return ([float(poly.polyval(s, h)) for h in _HERMITE], [float(poly.polyval(s, poly.polyder(h))) for h in _HERMITE])
 
 
 def _power_rows(coeffs, xi, derivative: int) -> np.ndarray:
@@ -211,9 +295,13 @@ class LocalBasis:
         # nested bases: a segment with fewer bubbles takes the first columns of the largest
         nw = max(layout.w_bubbles(j) for j in range(len(layout.segments)))
         nu = max(layout.u_bubbles(j) for j in range(len(layout.segments)))
+        # a cut patch's slip takes the u3 family (hats and bubbles vanishing at both ends)
+        nu = max([nu] + [layout.slip_bubbles(j) for k in range(layout.n_patches) if layout.is_cut(k)
+                         for j in layout.patch_segments(k)])  # fmt: skip
         self.w_bubbles = ritz_basis(nw, ("v0", "d0", "v1", "d1")) if nw else None
         self.u_bubbles = ritz_basis(nu, ("v0", "v1")) if nu else None
-        self.slips = [ritz_basis(layout.slip_functions(k), c) for k, c in enumerate(layout.slip)]
+        self.slips = [None if layout.is_cut(k) else ritz_basis(layout.slip_functions(k), c)
+                      for k, c in enumerate(layout.slip)]  # fmt: skip
 
     def w(self, xi, derivative: int = 0, bubbles: int | None = None) -> np.ndarray:
         """Columns: W0, T0 (per unit segment length), W1, T1 (idem), then the first ``bubbles``
@@ -232,7 +320,8 @@ class LocalBasis:
     @property
     def degree(self) -> int:
         degrees = [3 + (self.w_bubbles.size if self.w_bubbles is not None else 0)]
-        degrees += [b.degree for b in self.slips]
+        degrees += [b.degree for b in self.slips if b is not None]
+        degrees += [1 + self.u_bubbles.size] if self.u_bubbles is not None else []
         return max(degrees)
 
 
@@ -246,6 +335,7 @@ class PiecewiseSymbolic:
         self.raw_inputs = raw_inputs(layout.n_patches)
         coords = layout.coordinates
         self.index = {c: i for i, c in enumerate(coords)}
+        self.parent = {i: (left, right, s) for i, left, right, s in layout.parents}
         nq = len(coords)
         self.q = ca.MX.sym("q", nq)
         self.qd = ca.MX.sym("qd", nq)
@@ -286,7 +376,7 @@ class PiecewiseSymbolic:
     def _nodes(self, P):
         """Segment ends x_0 = 0 < ... < x_S = L as expressions of the parameters. A patch end on a
         beam end is that beam end (0 or L), so it does not move with start_k / end_k."""
-        seg, xs = self.layout.segments, [ca.MX(0.0)]
+        seg, xs = self.layout.structure or self.layout.segments, [ca.MX(0.0)]
         for j, k in enumerate(seg):
             if j == len(seg) - 1:
                 xs.append(P["L"])
@@ -294,26 +384,79 @@ class PiecewiseSymbolic:
                 xs.append(P[patch_parameter("end", k + 1)])
             else:
                 xs.append(P[patch_parameter("start", seg[j + 1] + 1)])
-        return xs
+        if not self.layout.cuts:
+            return xs
+        # a load or sensor point: a fixed fraction of its patch-end segment
+        return [xs[a] if t == 0.0 else xs[a] + t * (xs[a + 1] - xs[a]) for a, t in self.layout.cuts]
 
     def _coord(self, vec, key):
         i = self.index.get(key)
         return vec[i] if i is not None else ca.MX(0.0)
 
-    def local_w(self, vec, j: int, length):
-        """Local coefficients of w on segment j: [W_j, l T_j, W_j+1, l T_j+1, bubbles]."""
-        parts = [self._coord(vec, ("w", j, -1)), length * self._coord(vec, ("w", j, -2)),
-                 self._coord(vec, ("w", j + 1, -1)), length * self._coord(vec, ("w", j + 1, -2))]  # fmt: skip
+    def node_w(self, vec, i: int, xs):
+        """(w, w_x) at node i: its unknowns W_i, T_i, plus at a cut node the Hermite interpolant of its
+        parents' (the unknowns are its surplus: :func:`acld_opt.physics.basis.hierarchy`)."""
+        W, T = self._coord(vec, ("w", i, -1)), self._coord(vec, ("w", i, -2))
+        if i not in self.parent:
+            return W, T
+        left, right, s = self.parent[i]
+        (Wl, Tl), (Wr, Tr), h = self.node_w(vec, left, xs), self.node_w(vec, right, xs), xs[right] - xs[left]
+        v, d = _hermite_at(s)
+        return (v[0] * Wl + v[1] * h * Tl + v[2] * Wr + v[3] * h * Tr + W,
+                (d[0] * Wl + d[2] * Wr) / h + d[1] * Tl + d[3] * Tr + T)  # fmt: skip
+
+    def node_u(self, vec, name: str, i: int):
+        """u3 (``name`` "u3") or a cut patch's slip at node i: its unknown, plus at a cut node the
+        linear interpolant of its parents'."""
+        U = self._coord(vec, (name, i, -1))
+        if i not in self.parent:
+            return U
+        left, right, s = self.parent[i]
+        return (1.0 - s) * self.node_u(vec, name, left) + s * self.node_u(vec, name, right) + U
+
+    def local_w(self, vec, j: int, length, xs):
+        """Local coefficients of w on segment j: [W_j, l T_j, W_j+1, l T_j+1, bubbles] (``xs``: the node
+        positions, for the interpolants at cut nodes)."""
+        (Wa, Ta), (Wb, Tb) = self.node_w(vec, j, xs), self.node_w(vec, j + 1, xs)
+        parts = [Wa, length * Ta, Wb, length * Tb]
         parts += [self._coord(vec, ("w_b", j, k)) for k in range(self.layout.w_bubbles(j))]
         return ca.vertcat(*parts)
 
     def local_u(self, vec, j: int):
-        parts = [self._coord(vec, ("u3", j, -1)), self._coord(vec, ("u3", j + 1, -1))]
+        parts = [self.node_u(vec, "u3", j), self.node_u(vec, "u3", j + 1)]
         parts += [self._coord(vec, ("u3_b", j, k)) for k in range(self.layout.u_bubbles(j))]
         return ca.vertcat(*parts)
 
-    def local_s(self, vec, k: int):
-        return ca.vertcat(*[self._coord(vec, (f"s{k + 1}", k, i)) for i in range(self.layout.slip_functions(k))])
+    def local_s(self, vec, k: int, j: int | None = None):
+        """Local coefficients of patch k's slip: its Ritz functions, or on segment j of a cut patch
+        [S_j, S_j+1, bubbles]."""
+        name = f"s{k + 1}"
+        if not self.layout.is_cut(k):
+            return ca.vertcat(*[self._coord(vec, (name, k, i)) for i in range(self.layout.slip_functions(k))])
+        parts = [self.node_u(vec, name, j), self.node_u(vec, name, j + 1)]
+        parts += [self._coord(vec, (f"{name}_b", j, i)) for i in range(self.layout.slip_bubbles(j))]
+        return ca.vertcat(*parts)
+
+    def node_rows(self, name: str, i: int, nodes) -> list[dict[int, float]]:
+        """The numeric counterpart of :meth:`node_w` (``name`` "w": [value, slope]) and :meth:`node_u`
+        ([value]): {position in q: coefficient} at node positions ``nodes`` [m]."""
+        keys = [(name, i, -1), (name, i, -2)] if name == "w" else [(name, i, -1)]
+        own = [{self.index[k]: 1.0} if k in self.index else {} for k in keys]
+        if i not in self.parent:
+            return own
+        left, right, s = self.parent[i]
+        pl, pr, h = self.node_rows(name, left, nodes), self.node_rows(name, right, nodes), nodes[right] - nodes[left]
+        if name == "w":
+            v, d = _hermite_at(s)
+            terms = [[(v[0], pl[0]), (v[1] * h, pl[1]), (v[2], pr[0]), (v[3] * h, pr[1])],
+                     [(d[0] / h, pl[0]), (d[1], pl[1]), (d[2] / h, pr[0]), (d[3], pr[1])]]  # fmt: skip
+        else:
+            terms = [[(1.0 - s, pl[0]), (s, pr[0])]]
+        for row, parts in zip(own, terms):
+            for c, part in parts:
+                for key, value in part.items():
+                    row[key] = row.get(key, 0.0) + c * value
+        return own
 
     def _energies(self, P, xg, wg):
         b = P["b"]
@@ -331,7 +474,7 @@ class PiecewiseSymbolic:
             def integral(f, wq=wq):
                 return ca.dot(wq, f)
 
-            cw, cwd = self.local_w(self.q, j, l), self.local_w(self.qd, j, l)
+            cw, cwd = self.local_w(self.q, j, l, xs), self.local_w(self.qd, j, l, xs)
             cu = self.local_u(self.q, j)
             nw, nu = cw.shape[0], cu.shape[0]  # this segment's functions: the first columns (nested)
             w, w_t = ca.mtimes(Nw[0][:, :nw], cw), ca.mtimes(Nw[0][:, :nw], cwd)
@@ -350,8 +493,12 @@ class PiecewiseSymbolic:
             def g(name, k=k):
                 return P[patch_parameter(name, k + 1)]
 
-            Ns = [ca.DM(self.local.slips[k].evaluate(xg, d)) for d in range(2)]
-            cs, csd = self.local_s(self.q, k), self.local_s(self.qd, k)
+            if self.layout.is_cut(k):
+                cs, csd = self.local_s(self.q, k, j), self.local_s(self.qd, k, j)
+                Ns = [ca.DM(self.local.u(xg, d, self.layout.slip_bubbles(j))) for d in range(2)]
+            else:
+                cs, csd = self.local_s(self.q, k), self.local_s(self.qd, k)
+                Ns = [ca.DM(self.local.slips[k].evaluate(xg, d)) for d in range(2)]
             s, s_x, s_t = ca.mtimes(Ns[0], cs), ca.mtimes(Ns[1], cs) / l, ca.mtimes(Ns[0], csd)
             h = g("h2") + g("h1") / 2 + P["h3"] / 2
             u1_x = s_x + u3_x - h * w_xx
@@ -359,12 +506,12 @@ class PiecewiseSymbolic:
             E["U2"] += 0.5 * b * g("E1") * g("h1") ** 3 / 12 * integral(w_xx**2)
             E["U1"] += 0.5 * b * g("E1") * g("h1") * integral(u1_x**2)
             U3k = 0.5 * b * g("G2") / g("h2") * integral(s**2)
-            E[f"U3_{k + 1}"] = U3k
+            E[f"U3_{k + 1}"] = E.get(f"U3_{k + 1}", 0) + U3k  # a cut patch: the sum over its segments
             E["U3"] += U3k
             E["W2"] += b * g("E1") * g("h1") * (eps + eps_k[k]) * integral(u1_x)
             E["R"] += 0.5 * b * g("G2") * g("eta") / g("omega_ref") / g("h2") * integral(s_t**2)
-        tip_w = self.local_w(self.q, nodes - 1, xs[-1] - xs[-2])
-        tip_wd = self.local_w(self.qd, nodes - 1, xs[-1] - xs[-2])
+        tip_w = self.local_w(self.q, nodes - 1, xs[-1] - xs[-2], xs)
+        tip_wd = self.local_w(self.qd, nodes - 1, xs[-1] - xs[-2], xs)
         l_last = xs[-1] - xs[-2]
         N1 = [ca.DM(self.local.w(1.0, d, self.layout.w_bubbles(nodes - 1))) for d in range(2)]
         w_tip, wt_tip = ca.mtimes(N1[0], tip_w), ca.mtimes(N1[0], tip_wd)
@@ -407,28 +554,38 @@ def field_rows(sym: PiecewiseSymbolic, params, name: str, x, derivative: int = 0
         raise ValueError(f"field: {name!r} is not a field of this model ({', '.join(lay.fields)})")
     rows = np.zeros((x.size, len(lay.coordinates)))
     seg = np.clip(np.searchsorted(nodes, x, side="right") - 1, 0, len(lay.segments) - 1)
-    if name[0] == "s":  # a slip lives on its patch's segment, both ends included
-        j = lay.segments.index(int(name[1:]) - 1)
-        inside = (x >= nodes[j] - 1e-12 * L) & (x <= nodes[j + 1] + 1e-12 * L)
-        seg = np.where(inside, j, -1)
+    if name[0] == "s":  # a slip lives on its patch's segments, both ends included
+        js = lay.patch_segments(int(name[1:]) - 1)
+        inside = (x >= nodes[js[0]] - 1e-12 * L) & (x <= nodes[js[-1] + 1] + 1e-12 * L)
+        seg = np.where(inside, np.clip(seg, js[0], js[-1]), -1)
     for r, (xr, j) in enumerate(zip(x, seg)):
         if j < 0:
             continue
         l = nodes[j + 1] - nodes[j]
         xi = (xr - nodes[j]) / l
+        nodal = []  # (value, {position in q: coefficient}) of the nodal unknowns (hierarchical at a cut node)
         if name == "w":
             vals = sym.local.w(xi, derivative)[0] / l**derivative
-            keys = [("w", j, -1), ("w", j, -2), ("w", j + 1, -1), ("w", j + 1, -2)]
-            keys += [("w_b", j, k) for k in range(lay.w_bubbles(j))]
-            vals = vals.copy()
-            vals[[1, 3]] *= l  # the slope unknowns enter scaled by the segment length
+            (Wa, Ta), (Wb, Tb) = sym.node_rows("w", j, nodes), sym.node_rows("w", j + 1, nodes)
+            # the slope unknowns enter scaled by the segment length
+            nodal = [(vals[0], Wa), (vals[1] * l, Ta), (vals[2], Wb), (vals[3] * l, Tb)]
+            vals, keys = vals[4:], [("w_b", j, k) for k in range(lay.w_bubbles(j))]
         elif name == "u3":
             vals = sym.local.u(xi, derivative)[0] / l**derivative
-            keys = [("u3", j, -1), ("u3", j + 1, -1)] + [("u3_b", j, k) for k in range(lay.u_bubbles(j))]
+            nodal = [(vals[0], sym.node_rows("u3", j, nodes)[0]), (vals[1], sym.node_rows("u3", j + 1, nodes)[0])]
+            vals, keys = vals[2:], [("u3_b", j, k) for k in range(lay.u_bubbles(j))]
+        elif lay.is_cut(int(name[1:]) - 1):
+            nb = lay.slip_bubbles(j)
+            vals = sym.local.u(min(max(xi, 0.0), 1.0), derivative, nb)[0] / l**derivative
+            nodal = [(vals[0], sym.node_rows(name, j, nodes)[0]), (vals[1], sym.node_rows(name, j + 1, nodes)[0])]
+            vals, keys = vals[2:], [(f"{name}_b", j, i) for i in range(nb)]
         else:
             k = int(name[1:]) - 1
             vals = sym.local.slips[k].evaluate(min(max(xi, 0.0), 1.0), derivative)[0] / l**derivative
             keys = [(name, k, i) for i in range(lay.slip_functions(k))]
+        for v, part in nodal:
+            for i, c in part.items():
+                rows[r, i] += v * c
         for key, v in zip(keys, vals):
             i = sym.index.get(key)
             if i is not None:

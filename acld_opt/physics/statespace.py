@@ -117,8 +117,8 @@ class StateSpaceModel:
                 or not 1 <= int(k) <= m.layout.n_patches:  # fmt: skip
             raise ValueError(f"output {name!r}: elongation_k / elongation_rate_k name a patch k of a [[patch]] beam")
         nodes = m.symbolic.node_positions(m.params)
-        j = m.layout.segments.index(int(k) - 1)
-        rows = m.field_rows(f"u1_{k}", [nodes[j + 1], nodes[j]])
+        js = m.layout.patch_segments(int(k) - 1)  # more than one where a load or sensor point cuts the patch
+        rows = m.field_rows(f"u1_{k}", [nodes[js[-1] + 1], nodes[js[0]]])
         r = rows[0] - rows[1]
         zero = np.zeros_like(r)
         return (zero, r) if base == "elongation_rate" else (r, zero)

@@ -192,6 +192,17 @@ class Prony:
 # --------------------------------------------------------------------------
 # temperature shift laws
 # --------------------------------------------------------------------------
+#: Largest |log10 a_T| a shift law may give: beyond it the reduced frequency a_T omega (and its square,
+#: which the rational laws form) leaves floating point for frequencies a problem uses (1e-3 to 1e8 rad/s).
+#: A shift that large means a temperature far outside the range over which a shift law is fitted to
+#: measurements (for WLF, typically one near its pole T = Tref - C2).
+MAX_LOG10_SHIFT = 100.0
+
+
+def _kelvin(temperature: float) -> str:
+    return f"{temperature:.6g} K ({temperature - 273.15:.6g} degC)"
+
+
 @dataclass(frozen=True)
 class WLF:
     """Williams-Landel-Ferry: log10 a_T = -C1 (T - Tref) / (C2 + T - Tref)."""
@@ -200,11 +211,21 @@ class WLF:
     C2: float  # [K]
     reference_temperature: float  # [K]
 
-    def factor(self, temperature: float) -> float:
+    def log10_factor(self, temperature: float) -> float:
+        """log10 a_T; refused (ProblemError, no key: the caller names it) at or below the pole T = Tref - C2."""
         dT = temperature - self.reference_temperature
         if not self.C2 + dT > 0:
-            raise ProblemError(f"[shift] C2: C2 + T - Tref = {self.C2 + dT:g} K must be > 0 (WLF diverges)")
-        return 10.0 ** (-self.C1 * dT / (self.C2 + dT))
+            raise ProblemError(f"WLF needs C2 + T - Tref > 0 (the law's pole is at T = Tref - C2 ="
+                               f" {_kelvin(self.reference_temperature - self.C2)}), got C2 + T - Tref ="
+                               f" {self.C2 + dT:g} K at T = {_kelvin(temperature)}")  # fmt: skip
+        return -self.C1 * dT / (self.C2 + dT)
+
+    def pole(self) -> float:
+        """The temperature [K] where WLF diverges, Tref - C2."""
+        return self.reference_temperature - self.C2
+
+    def factor(self, temperature: float) -> float:
+        return _power_of_ten(self.log10_factor(temperature), self, temperature)
 
 
 @dataclass(frozen=True)
@@ -214,8 +235,25 @@ class Arrhenius:
     activation_energy: float  # [J/mol]
     reference_temperature: float  # [K]
 
+    def log10_factor(self, temperature: float) -> float:
+        return (self.activation_energy / GAS_CONSTANT * (1.0 / temperature - 1.0 / self.reference_temperature)
+                / math.log(10.0))  # fmt: skip
+
     def factor(self, temperature: float) -> float:
-        return math.exp(self.activation_energy / GAS_CONSTANT * (1.0 / temperature - 1.0 / self.reference_temperature))
+        return _power_of_ten(self.log10_factor(temperature), self, temperature)
+
+
+def _power_of_ten(log10: float, law, temperature: float) -> float:
+    """10**log10 of a shift law, refused (ProblemError, no key) beyond MAX_LOG10_SHIFT decades."""
+    if not abs(log10) <= MAX_LOG10_SHIFT:
+        near = ""
+        if isinstance(law, WLF):
+            near = (f", {temperature - law.pole():.3g} K above the law's pole T = Tref - C2 ="
+                    f" {_kelvin(law.pole())}")  # fmt: skip
+        raise ProblemError(f"the {type(law).__name__} shift factor at T = {_kelvin(temperature)} is a_T ="
+                           f" 10^{log10:.4g}{near}; at most {MAX_LOG10_SHIFT:g} decades of shift are accepted (the"
+                           " temperature is far outside the range a shift law is fitted over)")  # fmt: skip
+    return 10.0**log10
 
 
 # --------------------------------------------------------------------------
@@ -247,15 +285,24 @@ class Material:
     def frequency_dependent(self) -> bool:
         return not isinstance(self.law, Constant)
 
+    @property
+    def has_shear_modulus(self) -> bool:
+        """False for a Young's-modulus law without a Poisson ratio (usable by a free layer, not a core)."""
+        return self.quantity != "young" or self.poisson_ratio is not None
+
     def shift_factor(self, temperature: float | None) -> float:
         if temperature is None or self.shift is None:
             return 1.0
         return self.shift.factor(float(temperature))
 
     def shear_modulus(self, omega, temperature: float | None = None) -> np.ndarray:
-        """G*(omega) [Pa], complex ndarray of the shape of omega."""
+        """G*(omega) [Pa], complex ndarray of the shape of omega (a Young's-modulus law needs its
+        ``poisson_ratio``; a free layer takes a Young's law without one, see :attr:`has_shear_modulus`)."""
         g = self.law.modulus(_omega(omega) * self.shift_factor(temperature), self.name)
         if self.quantity == "young":
+            if self.poisson_ratio is None:
+                raise ProblemError(f"material {self.name!r}: a Young's modulus without poisson_ratio gives no shear"
+                                   " modulus (G = E / (2 (1 + nu)))")  # fmt: skip
             g = g / (2.0 * (1.0 + self.poisson_ratio))
         return g
 

@@ -280,7 +280,7 @@ def _read_core_material(raw: dict[str, Any], core: dict[str, Any], base_dir, sec
             raise ProblemError(f"[{sec}] {key}: not with a material (its modulus comes from the material;"
                                f" leave {modulus} and {loss} out)")  # fmt: skip
     if "material" in raw:
-        mat = load_material(raw["material"], base_dir)
+        mat = load_material(raw["material"], base_dir, where=f"[{sec}] material")
     else:
         mat = read_modulus(raw["modulus"], where=f"[{sec}.modulus]", name=f"[{sec}.modulus]")
     if "density" not in core:
@@ -567,10 +567,11 @@ def read_modulus(raw: Any, *, where: str = "[core.modulus]", name: str = "inline
         raise ProblemError(f"{where} quantity: must be 'shear' or 'young', got {quantity!r:.60}")
     nu = None
     if quantity == "young":
-        if "poisson_ratio" not in raw:
-            raise ProblemError(f"{where} poisson_ratio: required with quantity = 'young' (G = E / (2 (1 + nu)))")
-        nu = _number(f"{where} poisson_ratio", raw["poisson_ratio"], "")
-        if not -1.0 < nu <= 0.5:
+        # nu is what turns E into the G a core needs (G = E / (2 (1 + nu))): a core refuses a Young's law
+        # without it (schema.nominal_core); a [free_layer] takes E as it is and needs none.
+        if "poisson_ratio" in raw:
+            nu = _number(f"{where} poisson_ratio", raw["poisson_ratio"], "")
+        if nu is not None and not -1.0 < nu <= 0.5:
             raise ProblemError(f"{where} poisson_ratio: must lie in (-1, 0.5], got {nu:g}")
     elif "poisson_ratio" in raw:
         raise ProblemError(f"{where} poisson_ratio: only with quantity = 'young'")
@@ -654,10 +655,12 @@ def material_from_dict(data: Any, *, shown: str = "<dict>") -> mt.Material:
                         description=str(meta.get("description", "")))  # fmt: skip
 
 
-def load_material(name_or_path: str | os.PathLike, base_dir: Path | None = None) -> mt.Material:
-    """A bundled material by name (``"deltane-350"``) or a material TOML file (relative to ``base_dir``)."""
+def load_material(name_or_path: str | os.PathLike, base_dir: Path | None = None, *,
+                  where: str = "[core] material") -> mt.Material:  # fmt: skip
+    """A bundled material by name (``"deltane-350"``) or a material TOML file (relative to ``base_dir``).
+    ``where`` is what a refusal names (the problem-file key, or a command-line argument)."""
     if not isinstance(name_or_path, (str, os.PathLike)):
-        raise ProblemError(f"[core] material: a bundled material's name or a path to a material file, got"
+        raise ProblemError(f"{where}: a bundled material's name or a path to a material file, got"
                            f" {name_or_path!r:.60}")  # fmt: skip
     text = str(name_or_path)
     path = Path(text)
@@ -669,10 +672,13 @@ def load_material(name_or_path: str | os.PathLike, base_dir: Path | None = None)
         if re.fullmatch(r"[A-Za-z0-9_.\-]{1,100}", stem) and folder is not None and stem in mt.bundled_materials():
             path = folder / f"{stem}.toml"
         else:
-            raise ProblemError(f"[core] material: {text!r:.80} is neither a bundled material"
+            raise ProblemError(f"{where}: {text!r:.80} is neither a bundled material"
                                f" ({', '.join(mt.bundled_materials()) or 'none'}) nor a material file")  # fmt: skip
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise ProblemError(f"[core] material: cannot read {path.name} ({' '.join(str(exc).split())})") from None
-    return material_from_dict(data, shown=path.name)
+        raise ProblemError(f"{where}: cannot read {path.name} ({' '.join(str(exc).split())})") from None
+    try:
+        return material_from_dict(data, shown=path.name)
+    except ProblemError as exc:
+        raise ProblemError(f"{where}: {exc}") from None

@@ -104,6 +104,9 @@ def read_robust(raw: Any, base_dir: Path | None, *, load, temperature) -> Robust
             path = Path(base_dir) / path
         if not path.is_file():
             raise ProblemError(f"[robust] problems[{i}]: no such problem file {name[:200]!r}")
+        if _has_robust_section(path):  # before reading it as a problem: a file listing itself would recurse
+            raise ProblemError(f"[robust] problems[{i}]: {name[:200]!r} has a [robust] section of its own (sets do not"
+                               " nest; a problem file cannot list itself)")  # fmt: skip
         try:
             other = load_problem(path)
         except ProblemError as exc:
@@ -112,6 +115,20 @@ def read_robust(raw: Any, base_dir: Path | None, *, load, temperature) -> Robust
             raise ProblemError(f"[robust] problems[{i}]: {name[:200]!r} has a [robust] section of its own (sets do not nest)")
         problems.append(other)
     return Robust(temps, tuple((k, float(v)) for k, v in box.items()), tuple(problems), tuple(files))
+
+
+def _has_robust_section(path: Path) -> bool:
+    """Does the file hold a [robust] table (read as TOML only; a file that is not TOML is left to the reader)?"""
+    import tomllib
+
+    try:
+        if path.stat().st_size > 1_000_000:  # the reader refuses a file that large, naming it
+            return False
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError):
+        return False
+    return isinstance(data, dict) and "robust" in data
 
 
 def _temperatures(raw: dict, temperature_of) -> tuple[float, ...]:
@@ -159,8 +176,9 @@ def plant_problems(problem: Problem, robust: Robust) -> list[tuple[str, Problem]
         _check_compatible(nominal, other, f"[robust] problems[{i}]")
     temps = robust.temperatures or (None,)
     corners = list(itertools.product(*[(-p, p) for _, p in robust.box])) if robust.box else [()]
-    T0 = nominal.core.temperature if nominal.core is not None else None
-    # the nominal plant itself (its own temperature, no box) is not repeated
+    T0 = nominal_temperature(nominal)
+    # the nominal plant itself (its own temperature, no box) is not repeated: a temperature asked for that is
+    # the nominal's is the nominal plant (a core at no temperature is at its shift law's reference one)
     cases = [(T, c) for T, c in itertools.product(temps, corners)
              if c or (T is not None and (T0 is None or not math.isclose(T, T0, rel_tol=0, abs_tol=1e-9)))]  # fmt: skip
     count = 1 + len(cases) + len(robust.problems)
@@ -175,10 +193,32 @@ def plant_problems(problem: Problem, robust: Robust) -> list[tuple[str, Problem]
     return out
 
 
+def shifted_cores(problem: Problem) -> list[tuple[str, Any]]:
+    """(key, core) of each core whose material has a temperature shift law: ``[core]``'s, or those of
+    the ``[[patch]]`` entries (keys ``patch.<k>.core``); a temperature of the set applies to each."""
+    cores = [("core", problem.core)] if problem.core is not None else [
+        (f"patch.{k + 1}.core", pa.core) for k, pa in enumerate(problem.patches)]
+    return [(key, c) for key, c in cores
+            if c is not None and c.material is not None and getattr(c.material, "shift", None) is not None]
+
+
+def nominal_temperature(problem: Problem) -> float | None:
+    """The nominal plant's core temperature [K]: the (first) shifted core's own, else its shift law's
+    reference temperature (where a core without a temperature is); None without a shifted core."""
+    cores = shifted_cores(problem)
+    if not cores:
+        return None
+    core = cores[0][1]
+    return core.temperature if core.temperature is not None else float(core.material.shift.reference_temperature)
+
+
 def _variant(nominal: Problem, T: float | None, corner: tuple[tuple[str, float], ...]) -> tuple[str, Problem]:
+    from .schema import nominal_core, validate
+
     changes, label = {}, []
     if T is not None:
-        changes["core.temperature"] = T
+        for key, _ in shifted_cores(nominal):
+            changes[f"{key}.temperature"] = T
         label.append(f"T = {T - 273.15:.4g} degC")
     for key, pct in corner:
         sec, name = key.split(".")
@@ -186,7 +226,11 @@ def _variant(nominal: Problem, T: float | None, corner: tuple[tuple[str, float],
         label.append(f"{BOX_KEYS[key]} {pct:+g} %")
     where = "[robust] " + ("temperatures" if T is not None and not corner else "box")
     try:
-        return "; ".join(label), nominal.replace(**changes)
+        plant = nominal.replace(**changes)
+        if nominal.patches and T is not None:  # a patch core's G* at its temperature, as the reader derives it
+            plant = nominal_core(plant)
+            validate(plant)
+        return "; ".join(label), plant
     except ProblemError as exc:
         raise ProblemError(f"{where}: the plant {'; '.join(label)} is not a valid problem: {exc}") from None
 
@@ -194,10 +238,10 @@ def _variant(nominal: Problem, T: float | None, corner: tuple[tuple[str, float],
 def _check_temperatures(nominal: Problem, robust: Robust) -> None:
     if not robust.temperatures:
         return
-    core = nominal.core
-    if core is None or core.material is None or getattr(core.material, "shift", None) is None:
-        raise ProblemError("[robust] temperatures: needs a core material with a temperature shift law ([core] material"
-                           " or [core.modulus] with [core.modulus.shift])")  # fmt: skip
+    if not shifted_cores(nominal):
+        where = "a [[patch]]'s core" if nominal.patches else "[core]"
+        raise ProblemError(f"[robust] temperatures: needs a core material with a temperature shift law ({where}:"
+                           " material, or modulus with its shift table)")  # fmt: skip
     for i, T in enumerate(robust.temperatures):
         if isinstance(T, bool) or not isinstance(T, (int, float)) or not (math.isfinite(T) and 1.0 <= T <= 2000.0):
             raise ProblemError(f"[robust] temperatures[{i}]: must be a number in [1, 2000] K, got {str(T)[:60]}")

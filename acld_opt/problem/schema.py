@@ -633,17 +633,26 @@ def nominal_core(problem: Problem) -> Problem:
     """A material core's shear_modulus and loss_factor: G*(omega_nom) at the reference frequency,
     else at the first bending frequency of the layers without core shear (unchanged otherwise)."""
     if problem.patches:
-        patches = tuple(
-            dataclasses.replace(pa, core=nominal_core(patch_problem(problem, k)).core)
-            if isinstance(pa, Patch) and isinstance(pa.core, Core) else pa
-            for k, pa in enumerate(problem.patches)
-        )  # fmt: skip
-        problem = dataclasses.replace(problem, patches=patches)
+        patches = []
+        for k, pa in enumerate(problem.patches):
+            if isinstance(pa, Patch) and isinstance(pa.core, Core):
+                try:
+                    pa = dataclasses.replace(pa, core=nominal_core(patch_problem(problem, k)).core)
+                except ProblemError as exc:  # name the patch's core, as the reader does
+                    raise ProblemError(str(exc).replace("[core]", f"[[patch]] {k + 1} core", 1)) from None
+            patches.append(pa)
+        problem = dataclasses.replace(problem, patches=tuple(patches))
     problem = _nominal_free_layer(problem)
     core = problem.core
     if core is None or core.material is None:
         return problem
     _validate_material(core)
+    if not getattr(core.material, "has_shear_modulus", True):
+        mat = core.material
+        where = f"{mat.name} poisson_ratio" if mat.name.startswith("[") else f"[core] material {mat.name!r}"
+        raise ProblemError(f"{where}: a core needs its shear modulus G = E / (2 (1 + nu)), and this"
+                           " Young's-modulus law gives no poisson_ratio (only a [free_layer] takes a Young's"
+                           " modulus without one)")  # fmt: skip
     omega = core.reference_frequency or first_bending_frequency(problem)
     g = complex(core.material.shear_modulus(omega, core.temperature))
     core = dataclasses.replace(core, shear_modulus=g.real, loss_factor=g.imag / g.real)
@@ -679,7 +688,8 @@ def _validate_free_layer(fl: FreeLayer) -> None:
 
 
 def _validate_material(core: Core) -> None:
-    """A core material's temperature needs a shift law, and WLF needs C2 + T - Tref > 0."""
+    """A core material's temperature needs a shift law, WLF needs C2 + T - Tref > 0, and the shift may
+    be at most materials.MAX_LOG10_SHIFT decades (refused naming ``[core] temperature``)."""
     mat = core.material
     if mat is None:
         if core.temperature is not None:
@@ -695,9 +705,10 @@ def _validate_material(core: Core) -> None:
     if mat.shift is None:
         raise ProblemError(f"[core] temperature: material {mat.name!r} has no shift law (give [shift] law = 'wlf'"
                            " or 'arrhenius' in the material), so a temperature cannot be applied")  # fmt: skip
-    if hasattr(mat.shift, "C2") and not mat.shift.C2 + T - mat.shift.reference_temperature > 0:
-        raise ProblemError(f"[core] temperature: WLF needs C2 + T - Tref > 0, got {mat.shift.C2:g} + {T:g} -"
-                           f" {mat.shift.reference_temperature:g} K")  # fmt: skip
+    try:  # the shift law at T: WLF's pole, and a factor beyond materials.MAX_LOG10_SHIFT decades, refused
+        mat.shift_factor(T)
+    except ProblemError as exc:
+        raise ProblemError(f"[core] temperature: {exc}") from None
 
 
 def _validate_fields(label: str, sec: str, obj, cls) -> None:

@@ -94,6 +94,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.optimize import brentq, least_squares, minimize_scalar
 
+from ..analysis.validity import DeflectionCheck, deflection_check
 from ..problem.reader import load_problem
 from ..problem.schema import Problem, ProblemError
 
@@ -146,6 +147,25 @@ def _default_problem(problem: Problem | None) -> Problem:
 # ----------------------------------------------------------------------------
 # Static sensitivity and calibration
 # ----------------------------------------------------------------------------
+def check_scheme_problem(problem: Problem) -> Problem:
+    """``problem`` if the thesis's static scheme (eq 17) applies to it: one full-length treatment
+    ([core] and [constraining_layer], no [[patch]]) on a clamped-free beam, the layer clamped at the
+    root and free at the tip; else a ProblemError naming the key."""
+    p, cl = problem, problem.constraining_layer
+    if p.patches:
+        raise ProblemError(f"[[patch]]: the thesis's static scheme (eq 17) needs one full-length treatment ([core] and"
+                           f" [constraining_layer]); {p.name!r} has {len(p.patches)} [[patch]] treatments")  # fmt: skip
+    if p.core is None or cl is None:
+        raise ProblemError(f"[core], [constraining_layer]: the thesis's static scheme (eq 17) needs an ACLD treatment"
+                           f" over the whole beam; {p.name!r} has none")  # fmt: skip
+    if p.beam.supports != "clamped-free" or cl.root != "clamped" or cl.tip != "free":
+        raise ProblemError(
+            f"[beam] supports, [constraining_layer] root/tip: the thesis's static scheme (eq 17) needs a"
+            f" clamped-free beam with a constraining layer clamped at the root and free at the tip; {p.name!r} is not"
+        )
+    return p
+
+
 def static_sensitivity_closed_form(problem: Problem | None = None, **overrides: float) -> float:
     """c = dw(L)/d eps [m] of the static Baz cantilever (``docs/physics.md``, sec. 2):
 
@@ -157,13 +177,7 @@ def static_sensitivity_closed_form(problem: Problem | None = None, **overrides: 
     by name (E1, h1, G2, h2, E3, h3, L; SI)."""
     from ..physics.model import parameter_values
 
-    p = _default_problem(problem)
-    cl = p.constraining_layer
-    if p.beam.supports != "clamped-free" or cl is None or cl.root != "clamped" or cl.tip != "free":
-        raise ProblemError(
-            f"[beam] supports, [constraining_layer] root/tip: the thesis's static scheme (eq 17) needs a"
-            f" clamped-free beam with a constraining layer clamped at the root and free at the tip; {p.name!r} is not"
-        )
+    p = check_scheme_problem(_default_problem(problem))
     v = {**parameter_values(p), **overrides}
     K1, K3 = v["E1"] * v["h1"], v["E3"] * v["h3"]
     D = (v["E1"] * v["h1"] ** 3 + v["E3"] * v["h3"] ** 3) / 12
@@ -204,7 +218,7 @@ def equivalent_parameter(c_abs: float, name: str = "G2", problem: Problem | None
 
     if name not in ("G2", "E1"):
         raise ValueError(f"equivalent_parameter: name must be 'G2' or 'E1', got {name!r}")
-    p = _default_problem(problem)
+    p = check_scheme_problem(_default_problem(problem))
     base = parameter_values(p)[name]
     f = lambda v: abs(static_sensitivity_closed_form(p, **{name: v})) - c_abs  # noqa: E731
     # |c| rises monotonically with G2 (to a stiff-core limit); with E1 it rises and then falls
@@ -529,6 +543,7 @@ class Table2Reproduction:
     continuous_label: str = CONTINUOUS_LABEL
     thesis_kg_opt: float = THESIS_KG_OPT
     thesis_attenuation: float = THESIS_ATTENUATION
+    linear_theory: DeflectionCheck | None = None  # the table's largest amplitude beside the linear theory's reach
 
     def to_dict(self) -> dict:
         """The issue's JSON (rows, kg_opt, kg_crit, attenuation, calibrated_c,
@@ -550,6 +565,7 @@ class Table2Reproduction:
             "calibrated_c": self.calibrated_c,
             "equivalent_g2_pa": self.equivalent_g2_pa,
         }
+        out["linear_theory"] = None if self.linear_theory is None else self.linear_theory.to_dict()
         for k, v in asdict(self).items():
             if k in out or k == "rows":
                 continue
@@ -563,7 +579,7 @@ def reproduce_table2(problem: Problem | None = None, *, n_modes: int | None = No
     """Table 2 of the thesis, its reproduction by the thesis's scheme (calibrated on
     the rows Kg <= 10), and the continuous-time model of ``problem`` (default
     ``problems/thesis_table1.toml``) at the same gains."""
-    p = _default_problem(problem)
+    p = check_scheme_problem(_default_problem(problem))
     w0, omega = UNCONTROLLED_AMPLITUDE, LOAD_FREQUENCY
     settings = dict(dt=dt, periods=periods, w0=w0, omega=omega)
     c = calibrated_c()
@@ -598,7 +614,13 @@ def reproduce_table2(problem: Problem | None = None, *, n_modes: int | None = No
             continuous_printed_max_w=loop.amplitude(kg, sig_pr) if kg < stable_limit else None,
         ))  # fmt: skip
     n_steps = _n_steps(omega, dt, periods)
+    shown = [(abs(w), f"{what} max w(L) at Kg = {r.kg:g}") for r in rows
+             for what, w in (("the thesis's printed", r.thesis_max_w), ("the continuous model's", r.continuous_max_w),
+                             ("the scheme's", math.nan if r.scheme_diverges else r.scheme_max_w))
+             if math.isfinite(w)]  # fmt: skip
+    largest, what = max(shown)
     return Table2Reproduction(
+        linear_theory=deflection_check(p, largest, f"the table's largest amplitude, {what}"),
         rows=tuple(rows), kg_opt=kg_opt, kg_opt_grid=kg_grid, max_w_opt=max_w_opt,
         kg_crit=1.0 / c, kg_crit_scheme=kg_crit_scheme, attenuation=1.0 - max_w_opt / w0,
         calibrated_c=c,

@@ -82,10 +82,14 @@ class _Exact:
 
     def run(self) -> _Run:
         lp, t = self.loop, self.t
-        Z, keys = np.zeros((t.size, lp.nz)), [None] * t.size
         z = lp.initial()
         jumps = list(lp.gen.jumps)
         z, jumps = self._apply_jumps(z, jumps, 0.0)
+        if not lp.pw and not jumps:  # one linear mode and nothing after t = 0: the samples in blocks
+            linear = self._run_linear(z)
+            if linear is not None:
+                return linear
+        Z, keys = np.zeros((t.size, lp.nz)), [None] * t.size
         status, msg, stop = "completed", "", None
         try:
             key = self.sw.classify(z) if lp.pw else ()
@@ -107,6 +111,51 @@ class _Exact:
         else:
             k = t.size
         return self._record(Z[:k], keys[:k], status, msg, stop)
+
+    #: Samples per block of :meth:`_run_linear`.
+    BLOCK = 64
+
+    def _run_linear(self, z) -> _Run | None:
+        """The run of a linear loop (no switching law, no jump after t = 0): the same exact
+        discretisation z_{k+1} = expm(F dt) z_k, its samples computed a block at a time
+        (Z[k + B] = expm(F dt)^B Z[k] for the B = :data:`BLOCK` samples of a block at once) instead of one
+        matrix-vector product per sample, and the growth monitor applied to the whole run afterwards
+        (the run ends at the sample where the sample-by-sample test would have stopped it). None where
+        the step needs substeps (a loop growing more than 10x per sample: the sample loop handles it)."""
+        lp, t, mon = self.loop, self.t, self.monitor
+        md = self.sw.mode(())
+        if md.rows.size:
+            return None
+        if md.phi is None:
+            md.phi, md.nsub = self.step_matrix(md, self.dt)
+        if md.nsub != 1:
+            return None
+        phi, N = md.phi, t.size
+        B = min(self.BLOCK, N)
+        Z = np.empty((N, lp.nz))
+        Z[0] = z
+        for k in range(1, B):
+            Z[k] = phi @ Z[k - 1]
+        PB = np.linalg.matrix_power(phi, B)
+        for s in range(B, N, B):
+            e = min(s + B, N)
+            Z[s:e] = Z[s - B : e - B] @ PB.T
+        X = Z[:, lp.sx]
+        V = np.einsum("ij,jk,ik->i", X, mon.W, X)
+        bad = ~np.isfinite(V) | (V > 1e250)  # the hard guard of _Monitor.check
+        clean = np.where(bad, 1e250, V)
+        vmax = np.maximum.accumulate(clean)
+        k = np.arange(N)
+        ref = vmax[k // 2]
+        trip = bad | ((k >= 20) & (ref > 0) & (clean > mon.limit2 * ref))
+        status, msg, stop = "completed", "", None
+        end = N
+        if trip.any():
+            j = int(np.argmax(trip))
+            end, status, stop = j + 1, "unstable", t[j]
+            msg = f"energy norm grew by more than {math.sqrt(mon.limit2):g}x; stopped at t = {t[j]:.6g} s"
+        mon.V[:end], mon.vmax[:end] = clean[:end], vmax[:end]
+        return self._record(Z[:end], [()] * end, status, msg, stop)
 
     def _apply_jumps(self, z, jumps, t_now):
         while jumps and jumps[0][0] <= t_now:

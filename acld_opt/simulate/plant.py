@@ -150,7 +150,7 @@ class Plant:
         affects only the condensed axial rates, on which M and C vanish.
         """
         q, qd = self.coordinates(x, u, du)
-        quad = lambda X, v: 0.5 * np.einsum("ij,jk,ik->i", v, X, v)
+        quad = lambda X, v: 0.5 * np.sum((v @ X) * v, axis=1)  # (BLAS; einsum's three-operand loop took minutes)
         out = {"T": quad(self.M, qd), "U1": quad(self.K_ext, q), "U2": quad(self.K_bend, q),
                "U3": quad(self.K_shear, q), "R": quad(self.C, qd)}  # fmt: skip
         out["V"] = out["T"] + out["U1"] + out["U2"] + out["U3"]

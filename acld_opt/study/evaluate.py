@@ -6,9 +6,10 @@ only plain data (the study without its case list, and the chunk's cases) travels
 only plain columns come back.
 
 Vectorised where it pays: the cases of a chunk that share a layout (fields, end conditions,
-functions per field) have their matrices evaluated by one CasADi ``map`` of the symbolic matrix
+functions per field; for ``[[patch]]`` treatments the segments between the patch ends,
+:func:`layout_of`) have their matrices evaluated by one CasADi ``map`` of the symbolic matrix
 function over the stacked parameter vectors; the modal outputs then come from batched numpy
-(static condensation of the massless axial coordinates, then ``eigvals`` of M^-1 K* per case, the
+(static condensation of the massless axial coordinates, then ``eigvals`` of K*^-1 M per case, the
 same eigenproblem as :func:`acld_opt.physics.eigen.complex_modes`). The critical gain and the
 gain design are per case (a state-space model and a root search or an NLP each), and so are the
 modes of a frequency-dependent (material) core (:func:`acld_opt.analysis.modal.nonlinear_modes`).
@@ -43,7 +44,7 @@ def evaluate_chunk(plan: Study, index: int, cases: list[tuple[int, tuple]]) -> t
     """Evaluate ``cases`` ((case number, values) pairs) of chunk ``index``; returns
     ``(index, columns)`` with one list per column of the results
     (:func:`acld_opt.study.run.results_schema` names and types them)."""
-    from ..physics.model import BeamModel, Layout, field_constraints, parameter_values
+    from ..physics.model import BeamModel, build_model
 
     n = len(cases)
     out = {name: [None] * n for name, _ in plan.outputs.columns()}
@@ -65,22 +66,34 @@ def evaluate_chunk(plan: Study, index: int, cases: list[tuple[int, tuple]]) -> t
     groups: dict = {}
     for j, p in enumerate(problems):
         if p is not None:
-            layout = Layout(tuple(field_constraints(p).items()), p.discretisation.n_modes or plan.n_modes,
-                            p.discretisation.axial_inertia, bool(p.has_treatment and p.core.young_ratio))  # fmt: skip
+            try:
+                layout = layout_of(p, p.discretisation.n_modes or plan.n_modes)
+            except (ProblemError, ValueError) as exc:
+                fail(j, "model", exc)
+                problems[j] = None
+                continue
             groups.setdefault(layout, []).append(j)
     models = [None] * n
     per_case = plan.outputs.critical_gain is not None or plan.outputs.design is not None
     batches = [(layout, members[lo : lo + BATCH]) for layout, members in groups.items()
                for lo in range(0, len(members), BATCH)]  # fmt: skip
     for layout, members in batches:
-        params = [parameter_values(problems[j]) for j in members]
+        patches = _patch_count(layout)
+        params = [_parameter_values(problems[j], patches) for j in members]
         try:
-            mats = matrices_batch(layout, params, modal_only=not per_case)
+            # a patch model's per-case outputs take BeamModel.build's scaled coordinates (below)
+            mats = matrices_batch(layout, params, modal_only=not per_case or patches > 0)
         except Exception as exc:  # noqa: BLE001 -- recorded per case, the study goes on
             for j in members:
                 fail(j, "model", exc)
             continue
         for t, j in enumerate(members if per_case else ()):
+            if patches:
+                try:
+                    models[j] = build_model(problems[j], layout.n)
+                except Exception as exc:  # noqa: BLE001
+                    fail(j, "model", exc)
+                continue
             models[j] = BeamModel(problems[j], layout.n, layout, params[t], {k: v[t] for k, v in mats.items()
                                                                              if k != "K"})  # fmt: skip
         if plan.outputs.modes:
@@ -91,8 +104,7 @@ def evaluate_chunk(plan: Study, index: int, cases: list[tuple[int, tuple]]) -> t
                     _merge(out, j, _nonlinear_modal(problems[j], layout.n, plan.outputs.modes))
                 except Exception as exc:  # noqa: BLE001
                     fail(j, "modal", exc)
-            lam, errors = modal_batch(mats["M"], mats["K"], mats["K_shear"],
-                                      np.array([p["eta"] for p in params]), plan.outputs.modes)  # fmt: skip
+            lam, errors = modal_batch(*_modal_matrices(mats, params, patches), plan.outputs.modes)
             freq = (np.sqrt(lam.real) / (2 * np.pi)).T.tolist()
             loss = (lam.imag / lam.real).T.tolist()
             for t, j in enumerate(members):
@@ -130,6 +142,56 @@ def evaluate_chunk(plan: Study, index: int, cases: list[tuple[int, tuple]]) -> t
     columns["status"], columns["message"] = status, message
     columns.update(out)
     return index, columns
+
+
+def layout_of(problem, n_modes: int):
+    """The layout (fields, end conditions, basis size) of ``problem``'s model with ``n_modes`` functions
+    per field, as :meth:`acld_opt.physics.model.BeamModel.build` builds it: the full-length
+    :class:`~acld_opt.physics.model.Layout`, or for ``[[patch]]`` treatments the
+    :class:`~acld_opt.physics.piecewise.PiecewiseLayout` of the segments between the patch ends (which
+    depends on where the ends are, so cases moving them may form several groups)."""
+    from ..physics import piecewise
+    from ..physics.model import Layout, field_constraints
+
+    if problem.patches:
+        if n_modes < 2:
+            raise ProblemError(f"n_modes: a [[patch]] model needs at least 2 functions per field and segment,"
+                               f" got {n_modes}")  # fmt: skip
+        return piecewise.piecewise_layout(problem, n_modes)
+    # BeamModel.build's full-length layout, field by field (keep in step with it: the test
+    # test_study_refusals.py::test_the_study_layout_is_the_models_layout compares the two); a basis cut
+    # at interior load and sensor points where the physics cuts it (piecewise.point_breaks)
+    breaks = getattr(piecewise, "point_breaks", None)
+    extra = (bool(problem.has_treatment and problem.free_layer is not None),) + ((breaks(problem),) if breaks else ())
+    return Layout(tuple(field_constraints(problem).items()), n_modes, problem.discretisation.axial_inertia,
+                  bool(problem.has_treatment and problem.core.young_ratio), *extra)  # fmt: skip
+
+
+def _patch_count(layout) -> int:
+    """The patches of a piecewise layout (0 for a full-length one)."""
+    return int(getattr(layout, "n_patches", 0))
+
+
+def _parameter_values(problem, patches: int) -> dict:
+    from ..physics import piecewise
+    from ..physics.model import parameter_values
+
+    return piecewise.parameter_values(problem) if patches else parameter_values(problem)
+
+
+def _modal_matrices(mats: dict, params: list[dict], patches: int):
+    """The arguments ``M, K, K_shear, eta`` of :func:`modal_batch` (K* = K + i eta K_shear) for a batch.
+    A patch model's loss stiffness is sum_k eta_k K_shear_k (each patch's core its own loss factor),
+    passed with eta = 1. (BeamModel.build scales a patch model's coordinates by 1/sqrt(K_ii) for the
+    QZ of modal_analysis; the eigenvalues of Kc^-1 M that modal_batch takes need no scaling.)"""
+    M, K = mats["M"], mats["K"]
+    if not patches:
+        return M, K, mats["K_shear"], np.array([p["eta"] for p in params])
+    from ..physics.piecewise import patch_parameter
+
+    loss = sum(np.array([p[patch_parameter("eta", k)] for p in params])[:, None, None] * mats[f"K_shear_{k}"]
+               for k in range(1, patches + 1))  # fmt: skip
+    return M, K, loss, np.ones(len(params))
 
 
 def _frequency_dependent(problem) -> bool:
@@ -202,11 +264,12 @@ def _packed(layout, modal_only: bool):
         p = ca.MX.sym("p", f.size1_in(0))
         outs = dict(zip(sym.matrix_names, f(p)))
         exprs = {"M": outs["M"], "K": outs["K_ext"] + outs["K_bend"] + outs["K_shear"], "K_shear": outs["K_shear"]}
+        exprs.update({k: v for k, v in outs.items() if k.startswith("K_shear_")})  # a patch model's, per patch
         if not modal_only:
             exprs.update({k: v for k, v in outs.items() if k not in exprs})
         pieces, pattern, offset = [], {}, 0
         for name, e in exprs.items():
-            symmetric = name != "B"
+            symmetric = name not in ("B", "B_all")  # the input matrices (B_all: a patch model's)
             part = ca.triu(e) if symmetric else e
             sp = part.sparsity()
             rows, cols = (np.asarray(v, dtype=np.intp) for v in sp.get_triplet())
@@ -274,18 +337,31 @@ def _eig_group(M: np.ndarray, K: np.ndarray, z: np.ndarray, count: int) -> np.nd
         Kc = Kmm
     if not np.all(np.isfinite(Kc)):
         raise ArithmeticError("non-finite condensed stiffness")
-    ev = np.linalg.eigvals(np.linalg.solve(M[:, :nm, :nm].astype(complex), Kc))
+    # The eigenvalues of Kc^-1 M, mu = 1 / lambda: the modes asked for are its largest, resolved to the
+    # round-off of the largest (relative accuracy about eps), where the lowest eigenvalues of M^-1 Kc
+    # carry an error of about eps lambda_max. Measured against acld_opt.physics.exact at n = 14 and 20:
+    # M^-1 Kc 2e-10 to 1e-9 on the full-length bundled problems and 5e-9 to 1e-6 on the two-patch beam,
+    # Kc^-1 M 1e-14 on both (and the QZ of modal_analysis 1e-12 to 8e-11).
+    try:
+        mu = np.linalg.eigvals(np.linalg.solve(Kc, M[:, :nm, :nm].astype(complex)))
+    except np.linalg.LinAlgError:
+        raise ArithmeticError("a singular stiffness (a rigid-body motion, or a model beyond round-off)") from None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ev = 1.0 / mu
     order = np.argsort(ev.real, axis=1, kind="stable")
     return np.take_along_axis(ev, order, axis=1)[:, :count]
 
 
 def critical_gain(model, spec: dict) -> dict:
-    """First destabilising gain of static strain feedback (:mod:`acld_opt.analysis.stability`);
+    """First destabilising gain of static strain feedback (:mod:`acld_opt.analysis.stability`), on the
+    state space ``acld-opt stability`` takes (:func:`acld_opt.analysis.material_fit.time_domain_state_space`);
     ``gain_max`` (type ``"stable"``) when none lies in (0, gain_max]."""
+    from ..analysis.material_fit import time_domain_state_space
     from ..analysis.stability import critical_gains, feedback_loop
-    from ..physics.statespace import state_space
 
-    ss = state_space(model, ("strain", "point_force"))
+    # as acld-opt stability: Kelvin-Voigt for a constant core (or a material at its reference
+    # frequency), else the material's internal-variable form (an ADF law fitted where it is none)
+    ss, _ = time_domain_state_space(model, ("strain", "point_force"))
     loop = feedback_loop(ss, spec["law"], spec["sign"], spec["tau"])
     res = critical_gains(loop, spec["gain_max"])
     first = next((c for c in res.critical_gains if c.destabilising), None)

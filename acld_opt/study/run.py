@@ -18,6 +18,7 @@ import json
 import logging
 import os
 import uuid
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -202,7 +203,9 @@ def run_study(path_or_study, *, workers: int | None = None, scheduler: str | Non
     path_or_study : path or Study
     workers : int, optional
         Evaluate on a local Dask cluster of this many single-threaded worker processes
-        (``dask.distributed.LocalCluster``, started and closed by the call). Default: serial.
+        (``dask.distributed.LocalCluster``, started and closed by the call). Default: serial. More
+        than the CPUs this process may use (:func:`available_cpus`) are capped to them, with a
+        warning; no more are started than there are chunks to evaluate.
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://host:8786``); its workers need acld-opt.
     output : path, optional
@@ -220,6 +223,13 @@ def run_study(path_or_study, *, workers: int | None = None, scheduler: str | Non
         raise ProblemError("workers: give workers (a local cluster) or scheduler (an existing one), not both")
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ProblemError(f"workers: must be a whole number >= 1, got {workers!r}")
+    if workers is not None and workers > (cpus := available_cpus()):
+        # each worker is a single-threaded process: more than the CPUs only contend (and a LocalCluster of
+        # dozens of processes on a small machine takes minutes to start, its warnings flooding stderr)
+        warnings.warn(f"workers: {workers} worker processes asked for, but this machine offers {cpus}"
+                      f" CPU{'s' if cpus > 1 else ''} to this process; using {cpus}", UserWarning,
+                      stacklevel=2)  # fmt: skip
+        workers = cpus
     if scheduler is not None and (not isinstance(scheduler, str) or not scheduler):
         raise ProblemError(f"scheduler: must be an address string, got {scheduler!r}")
     out = resolve_output(study, output)
@@ -255,8 +265,8 @@ def run_study(path_or_study, *, workers: int | None = None, scheduler: str | Non
         if todo:
             if workers is None and scheduler is None:
                 results = _serial(study, todo)
-            else:
-                results = _dask(study, todo, workers, scheduler)
+            else:  # no more local workers than chunks to evaluate
+                results = _dask(study, todo, None if workers is None else min(workers, len(todo)), scheduler)
             with contextlib.closing(results):  # an interrupt closes the cluster too
                 for index, columns in results:
                     _write_atomic(_table(schema, columns), _part(parts, index))
@@ -267,6 +277,18 @@ def run_study(path_or_study, *, workers: int | None = None, scheduler: str | Non
         bar.close()
     _consolidate(study, schema, parts, out)
     return read_results(out)
+
+
+def available_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask where the system has one, else
+    ``os.cpu_count()``): the most local workers :func:`run_study` starts."""
+    count = getattr(os, "process_cpu_count", None)  # Python 3.13
+    if count is not None:
+        return max(1, count() or 1)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def _count_failed(part: Path) -> int:

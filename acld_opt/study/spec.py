@@ -19,7 +19,11 @@ A study file is TOML (``studies/README.md`` documents every key)::
 Values are read with the problem reader's unit rules (:func:`acld_opt.problem.reader._quantity`):
 a value with the wrong dimension or unreadable units is refused when the study is read, with the
 key named; a value that breaks a problem rule (a negative thickness, a too stiff core) is not: that
-case is recorded as failed, with the rule in its message, and the study goes on.
+case is recorded as failed, with the rule in its message, and the study goes on. A key is looked up
+in the schema *and in the base problem* (:func:`_study_key`): a key of a section the problem does not
+have (``core.*`` on a ``[[patch]]`` problem, whose keys are ``patch.<k>.core.*``), or whose rule
+needs what no parameter can change (a temperature without a shifted material), is refused when
+read too, since every case would fail the same way.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import itertools
 import json
 import math
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -230,7 +235,7 @@ def study_from_dict(data: dict[str, Any], *, base_dir: str | os.PathLike = ".", 
     if not isinstance(raw_params, dict) or not raw_params:
         raise ProblemError("[parameters]: missing or empty (name at least one problem key to vary)")
     kind_of_exc = problem.excitation.kind if problem.excitation is not None else None
-    params = tuple(_parameter(key, spec, sampling, kind_of_exc) for key, spec in _flatten(raw_params).items())
+    params = tuple(_parameter(key, spec, sampling, kind_of_exc, problem) for key, spec in _flatten(raw_params).items())
     lossy = [p.key for p in params if p.key == "base.loss_factor" or p.key.startswith("free_layer.")]
     if lossy or problem.base.loss_factor > 0 or problem.free_layer is not None:
         # the study's batched modal solve (study.evaluate) takes the core's loss only
@@ -245,6 +250,7 @@ def study_from_dict(data: dict[str, Any], *, base_dir: str | os.PathLike = ".", 
     if sampling == "latin-hypercube":  # store the drawn values (the hash and the plots use them)
         params = tuple(dataclasses.replace(p, values=()) for p in params)
     outputs = _outputs(data.get("outputs", {"modal": True}))
+    _check_outputs(outputs, problem)
     output = head.get("output")
     if output is not None:
         if not isinstance(output, str) or not output:
@@ -277,31 +283,117 @@ def _whole(where: str, value, lo: int, hi: int) -> int:
     return value
 
 
+#: A ``[parameters.patch.<k>]`` or ``[parameters.patch.<k>.core]`` (``.constraining_layer``) table.
+_PATCH_TABLE = r"patch\.\d+(\.(core|constraining_layer))?"
+
+
 def _flatten(raw: dict) -> dict:
-    """``{"core": {"thickness": spec}}`` (a ``[parameters.core]`` table) -> ``{"core.thickness": spec}``."""
+    """``{"core": {"thickness": spec}}`` (a ``[parameters.core]`` table) -> ``{"core.thickness": spec}``;
+    deeper tables too (``[parameters.patch.1.core]`` -> ``"patch.1.core.thickness"``)."""
     out: dict = {}
     for key, spec in raw.items():
-        nested = (isinstance(spec, dict) and key in _SCHEMA and spec
-                  and not any(k in _SPEC_KEYS for k in spec))  # fmt: skip
+        table = isinstance(key, str) and (key in _SCHEMA or re.fullmatch(_PATCH_TABLE, key))
+        nested = isinstance(spec, dict) and table and spec and not any(k in _SPEC_KEYS for k in spec)
         if nested:
-            for sub, value in spec.items():
-                out[f"{key}.{sub}"] = value
+            for sub, value in _flatten({f"{key}.{sub}": value for sub, value in spec.items()}).items():
+                out[sub] = value
         else:
             out[key] = spec
     return out
 
 
-def _parameter(key: str, spec, sampling: str, exc_kind: str | None) -> Parameter:
-    where = f"[parameters] {key}"
-    if not isinstance(key, str) or key.count(".") != 1:
-        raise ProblemError(f"{where}: a parameter is a problem key 'section.key', e.g. 'core.thickness'")
-    sec, name = key.split(".")
+#: The sub-tables of a [[patch]] entry and the schema section of their keys.
+_PATCH_LAYERS = ("core", "constraining_layer")
+
+
+def _patch_keys() -> list[str]:
+    """The keys of one [[patch]] entry, as a study names them after ``patch.<k>.``."""
+    return [*_SCHEMA["patch"], *(f"{sub}.{name}" for sub in _PATCH_LAYERS for name in _SCHEMA[sub])]
+
+
+def _study_key(problem: Problem, key, where: str) -> tuple[str | None, str]:
+    """The (dimension, rule) of study key ``key`` in the schema (``acld_opt.problem.schema._SCHEMA``),
+    looked up in the base problem: its section must be there (a ``[[patch]]`` problem has no
+    ``[core]``: its keys are ``patch.<k>.core.<key>``), and a key whose rule needs something of the
+    problem that no parameter can change (a temperature: a material with a shift law) needs it.
+    Refused (ProblemError naming the key) otherwise, so the study is refused when read, not run case
+    by case to the same failure."""
+    if not isinstance(key, str) or not key or "." not in key:
+        raise ProblemError(f"{where}: a parameter is a problem key 'section.key', e.g. 'core.thickness'"
+                           + (" or 'patch.1.core.thickness'" if problem.patches else ""))  # fmt: skip
+    parts = key.split(".")
+    sec = parts[0]
+    if sec == "patch":
+        return _patch_key(problem, parts, where)
     if sec not in _SCHEMA or sec == "problem":
         options = [s for s in _SCHEMA if s != "problem"]
         raise ProblemError(f"{where}: unknown section {sec!r}{_nearest(sec, options)}")
+    if sec == "sensor":
+        raise ProblemError(f"{where}: [[sensor]] entries are not study parameters (a sensor is an output, not part"
+                           " of the plant); move a sensor in the problem file")  # fmt: skip
+    if len(parts) != 2:
+        raise ProblemError(f"{where}: a parameter is a problem key 'section.key', e.g. 'core.thickness'")
+    name = parts[1]
     if name not in _SCHEMA[sec]:
         raise ProblemError(f"{where}: unknown key{_nearest(name, _SCHEMA[sec])} (keys of [{sec}]: {', '.join(_SCHEMA[sec])})")
-    dim, rule = _SCHEMA[sec][name]
+    obj = getattr(problem, sec, None)
+    if obj is None:
+        if sec in _PATCH_LAYERS and problem.patches:
+            raise ProblemError(f"{where}: problem {problem.name!r} has no [{sec}]: its treatments are [[patch]]"
+                               f" entries, each with its own; vary patch.<k>.{key} (k from 1 to"
+                               f" {len(problem.patches)})")  # fmt: skip
+        raise ProblemError(f"{where}: problem {problem.name!r} has no [{sec}] section, so its keys cannot be varied"
+                           " (a study changes values, not the problem's sections)")  # fmt: skip
+    return _applicable(_SCHEMA[sec][name], obj, where)
+
+
+def _patch_key(problem: Problem, parts: list[str], where: str) -> tuple[str | None, str]:
+    """``patch.<k>.start``, ``patch.<k>.end``, ``patch.<k>.core.<key>``, ``patch.<k>.constraining_layer.<key>``
+    (k from 1, in file order: :meth:`Problem.replace`)."""
+    n = len(problem.patches)
+    if not n:
+        raise ProblemError(f"{where}: problem {problem.name!r} has no [[patch]] entries (its treatment, if any, is"
+                           " the full-length [core] and [constraining_layer]: vary core.<key> or"
+                           " constraining_layer.<key>)")  # fmt: skip
+    form = (f"name a patch and one of its keys: patch.<k>.start, patch.<k>.end, patch.<k>.core.<key> or"
+            f" patch.<k>.constraining_layer.<key>, with k from 1 to {n} (the patches in file order)")  # fmt: skip
+    if len(parts) < 3 or not parts[1].isdigit():
+        raise ProblemError(f"{where}: {form}, e.g. patch.1.end")
+    k = int(parts[1])
+    if not 1 <= k <= n:
+        raise ProblemError(f"{where}: problem {problem.name!r} has {n} patch{'es' if n > 1 else ''}: {form}")
+    rest = ".".join(parts[2:])
+    pa = problem.patches[k - 1]
+    if len(parts) == 3 and parts[2] in _SCHEMA["patch"]:
+        return _SCHEMA["patch"][parts[2]]
+    if len(parts) == 4 and parts[2] in _PATCH_LAYERS:
+        sub, name = parts[2], parts[3]
+        if name not in _SCHEMA[sub]:
+            raise ProblemError(f"{where}: unknown key {name!r}{_nearest(name, _SCHEMA[sub])} (keys of [patch.{sub}]:"
+                               f" {', '.join(_SCHEMA[sub])})")  # fmt: skip
+        return _applicable(_SCHEMA[sub][name], getattr(pa, sub), where)
+    raise ProblemError(f"{where}: unknown key {rest!r}{_nearest(rest, _patch_keys())} ({form})")
+
+
+def _applicable(entry: tuple[str | None, str], obj, where: str) -> tuple[str | None, str]:
+    """A schema entry whose rule the section ``obj`` of the base problem can satisfy: a temperature needs
+    a material with a shift law (neither can be varied, so every case would fail the same rule)."""
+    dim, rule = entry
+    if rule == "temperature":
+        mat = getattr(obj, "material", None)
+        if mat is None:
+            raise ProblemError(f"{where}: a temperature needs a core material with a shift law ([core] material or"
+                               " [core.modulus] with [core.modulus.shift]); this core has a constant shear_modulus"
+                               " and loss_factor, which no temperature changes")  # fmt: skip
+        if getattr(mat, "shift", None) is None:
+            raise ProblemError(f"{where}: material {mat.name!r} has no shift law (give [shift] law = 'wlf' or"
+                               " 'arrhenius' in the material), so a temperature cannot be applied")  # fmt: skip
+    return dim, rule
+
+
+def _parameter(key: str, spec, sampling: str, exc_kind: str | None, problem: Problem) -> Parameter:
+    where = f"[parameters] {key}"
+    dim, rule = _study_key(problem, key, where)
     if rule == "text":
         raise ProblemError(f"{where}: a text key cannot be varied")
     if isinstance(spec, list):
@@ -325,7 +417,7 @@ def _parameter(key: str, spec, sampling: str, exc_kind: str | None) -> Parameter
     def read(value, what=""):
         w = f"{where}{what}"
         if not numeric:
-            return _plain(w, value, rule, sec, name)
+            return _plain(w, value, rule)
         if unit is not None:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ProblemError(f"{w}: with unit = {unit!r}, give plain numbers, got {_short(value)}")
@@ -366,7 +458,7 @@ def _parameter(key: str, spec, sampling: str, exc_kind: str | None) -> Parameter
     return Parameter(key, kind, si_unit, tuple(float(v) for v in values), lo, hi, spacing)
 
 
-def _plain(where: str, value, rule: str, sec: str, name: str):
+def _plain(where: str, value, rule: str):
     if rule == "int":
         if isinstance(value, bool) or not isinstance(value, int):
             raise ProblemError(f"{where}: must be a whole number, got {_short(value)}")
@@ -473,6 +565,15 @@ def _outputs(raw) -> Outputs:
     if not out.columns():
         raise ProblemError("[outputs]: every output is switched off; name at least one")
     return out
+
+
+def _check_outputs(outputs: Outputs, problem: Problem) -> None:
+    """Refuse an output group that cannot apply to the base problem (no parameter changes what it
+    needs): ``derived`` is of one full-length treatment."""
+    if outputs.derived and problem.patches:
+        raise ProblemError(f"[outputs] derived: {', '.join(_DERIVED_COLUMNS)} are of one full-length [core] and"
+                           f" [constraining_layer]; problem {problem.name!r} has {len(problem.patches)} [[patch]]"
+                           " treatments (leave derived out)")  # fmt: skip
 
 
 def _group(name: str, value, keys) -> dict | None:
