@@ -297,7 +297,7 @@ def cmd_frf(args) -> Outcome:
     if args.points < 2:
         raise ValueError(f"--points: a band needs at least 2 frequencies, got {args.points}")
     if args.plot is not None:
-        _check_output(args.plot)
+        _check_output(args.plot, "--plot")
     problem = load_problem(_problem_path(args.problem))
     from .physics.model import build_model
 

@@ -100,11 +100,12 @@ def test_material_fit_names_its_material_argument(capsys, tmp_path):
         problem_from_dict(data)
 
 
-def test_material_fit_plot_errors_name_plot(capsys, tmp_path):
+@pytest.mark.parametrize("command", [("material", "fit", "deltane-350", "--band", "10:1000"),
+                                     ("frf", "--from", "10", "--to", "100")])  # fmt: skip
+def test_plot_errors_name_plot(capsys, tmp_path, command):
     (tmp_path / "exists.png").write_bytes(b"")
     for plot in (tmp_path / "exists.png", tmp_path / "no-such-dir" / "fit.png"):
-        _, line = refused(capsys, 1, "material", "fit", "deltane-350", "--band", "10:1000", "--plot", plot,
-                          names="--plot")  # fmt: skip
+        _, line = refused(capsys, 1, *command, "--plot", plot, names="--plot")
         assert "--output" not in line
     assert (tmp_path / "exists.png").read_bytes() == b""
 
