@@ -306,3 +306,17 @@ def test_every_column_the_readme_names_is_produced():
     assert {"frequency_1_hz", "loss_factor_1", "critical_gain", "design_objective", "shear_parameter",
             "design_gain_sensor_displacement", "status"} <= named  # the parse finds the tables
     assert named - produced == set()
+
+
+def test_a_frequency_dependent_patch_core_is_refused_when_read(tmp_path):
+    """The patch model's modes take one modulus per core: a study of a patch beam with a material core
+    is refused when read, naming the key (it was answered at a nominal modulus), as treatment is."""
+    text = (ROOT / "problems" / f"{PATCHES}.toml").read_text(encoding="utf-8")
+    i = text.index("[patch.core]")
+    j = text.index("[patch.constraining_layer]", i)
+    problem = tmp_path / "material_patch.toml"
+    problem.write_text(text[:i] + '[patch.core]\nthickness = "0.25 mm"\nmaterial = "deltane-350"\n\n' + text[j:])
+    path = write(tmp_path, f'[study]\nproblem = "{problem}"\n[parameters]\n"beam.length" = ["0.1 m"]\n'
+                           "[outputs]\nmodal = { modes = 2 }\n")  # fmt: skip
+    with pytest.raises(ProblemError, match=r"\[\[patch\]\] 1 core material: a study takes one modulus"):
+        load_study(path)

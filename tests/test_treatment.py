@@ -335,3 +335,19 @@ def test_treatment_with_distinct_densities_against_the_hand_sum_and_the_exact_so
     fresh = build_model(r.optimal_problem, r.n_modes)
     lam, _ = complex_modes(fresh.matrices["M"], fresh.complex_stiffness(), 2)
     assert np.allclose(c["optimum"]["loss_factors"], lam.imag / lam.real, rtol=2e-9, atol=0)  # achieved 1.8e-10
+
+
+def test_a_frequency_dependent_patch_core_is_refused_not_taken_at_a_nominal_modulus(tmp_path, capsys):
+    """The patch model's modes take one modulus per core: a material core (Deltane 350, whose G* at the
+    modes' frequencies differs from any single value) is refused in one line naming the key, rather
+    than designed at a nominal modulus (its loss factors were 30-57 % below acld-opt modes')."""
+    from acld_opt.cli import main
+
+    text = (ROOT / "problems" / "cantilever_two_patches.toml").read_text(encoding="utf-8")
+    i = text.index("[patch.core]")
+    j = text.index("[patch.constraining_layer]", i)
+    path = tmp_path / "material_patch.toml"
+    path.write_text(text[:i] + '[patch.core]\nthickness = "0.25 mm"\nmaterial = "deltane-350"\n\n' + text[j:])
+    assert main(["treatment", str(path), "--grid", "3"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "[[patch]] 1 core material" in err[0]

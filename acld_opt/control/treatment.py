@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..physics.eigen import complex_modes
-from ..problem.schema import Problem, ProblemError
+from ..problem.schema import Problem, ProblemError, refuse_frequency_dependent_patch_cores
 
 OBJECTIVES = ("passive", "codesign")
 QUANTITIES = ("start", "length", "core", "constraining")
@@ -264,6 +264,7 @@ def design_space(problem: Problem, settings: TreatmentSettings) -> Space:
     if not problem.patches:
         raise ProblemError("[[patch]]: treatment design needs a problem with [[patch]] entries"
                            " (cantilever_two_patches is one); this one has none")  # fmt: skip
+    refuse_frequency_dependent_patch_cores(problem, "treatment design")
     L = problem.beam.length
     seg = settings.min_segment * L
     variables, lo, hi, x0 = [], [], [], []

@@ -234,6 +234,19 @@ def _default_position(beam: Beam) -> float:
     return beam.length if beam.supports == "clamped-free" else 0.5 * beam.length
 
 
+def refuse_frequency_dependent_patch_cores(problem: Problem, what: str) -> None:
+    """Refuse (ProblemError naming the key) a ``[[patch]]`` core whose modulus depends on frequency for
+    ``what``: the patch model's modes take one modulus per core, and such a core needs it at each
+    mode's own frequency (the full-length model's self-consistent modes do that; the patch model's
+    do not yet). Refused rather than answered at a nominal modulus."""
+    for k, pa in enumerate(problem.patches or (), start=1):
+        if pa.core.frequency_dependent:
+            raise ProblemError(f"[[patch]] {k} core material: {what} takes one modulus per patch core, and a"
+                               " frequency-dependent core needs it at each mode's own frequency, which the patch"
+                               " model's modes do not do yet; give the core's shear_modulus and loss_factor at the"
+                               " frequency of interest")  # fmt: skip
+
+
 def load_position(problem: Problem) -> float:
     """x [m] of the point force of ``problem``'s excitation ([excitation] position,
     default: the tip x = L on a clamped-free beam, midspan L/2 otherwise)."""

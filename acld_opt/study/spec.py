@@ -42,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from ..problem.reader import _SCHEMA, _nearest, _quantity, _short, load_problem, read_toml_file
-from ..problem.schema import Problem, ProblemError
+from ..problem.schema import Problem, ProblemError, refuse_frequency_dependent_patch_cores
 
 #: Version of the study definition (stored in the results' metadata, part of the hash).
 FORMAT = 1
@@ -570,6 +570,7 @@ def _outputs(raw) -> Outputs:
 def _check_outputs(outputs: Outputs, problem: Problem) -> None:
     """Refuse an output group that cannot apply to the base problem (no parameter changes what it
     needs): ``derived`` is of one full-length treatment."""
+    refuse_frequency_dependent_patch_cores(problem, "a study")
     if outputs.derived and problem.patches:
         raise ProblemError(f"[outputs] derived: {', '.join(_DERIVED_COLUMNS)} are of one full-length [core] and"
                            f" [constraining_layer]; problem {problem.name!r} has {len(problem.patches)} [[patch]]"
