@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 from pathlib import Path
 
@@ -300,7 +301,9 @@ def test_robust_temperatures_see_the_patch_cores(tmp_path, capsys):
             assert pa.core.shear_modulus == pytest.approx(g.real, rel=1e-12)
             assert pa.core.loss_factor == pytest.approx(g.imag / g.real, rel=1e-12)
     code, out, err = call(capsys, "design", path, "--robust-temperatures", "0 degC,40 degC", "--quiet", "--json")
-    assert code == 0, err
+    # the bundled patches' max_strain (2e-4) is beyond what the robust NLP imposes: a failed design,
+    # its report printed all the same (test_a_robust_design_beyond_the_actuator_limit_is_a_failure)
+    assert code == 3 and "actuator limit" in json.loads(out)["failure"], err
     rows = json.loads(out)["robust"]["plants"]
     assert [r["label"] for r in rows] == ["T = 0 degC", "nominal", "T = 40 degC"]
     assert [r["temperature_k"] for r in rows] == pytest.approx([273.15, 293.15, 313.15], abs=1e-9)
@@ -429,3 +432,32 @@ def test_an_edited_design_file_is_refused_naming_the_file_and_key(good_design, t
     code, _, err = call(capsys, "export", path, "--sample-rate", "1e5", "--output", tmp_path / "o")
     one_line_refusal(code, err, ["edited.json", *names])
     assert not (tmp_path / "o").exists()
+
+
+def test_a_robust_design_beyond_the_actuator_limit_is_a_failure(tmp_path, capsys):
+    """The robust NLP does not impose max_strain (the nominal NLP does): a robust design whose strain
+    amplitude, the largest over its plants, exceeds the limit is a failed design (exit 3, the reason
+    named, the report printed), not a result marked EXCEEDED. The strain is checked on every plant by
+    a numpy solve at the load frequency."""
+    from acld_opt.control.objectives import DesignSettings, design_plant
+
+    text = re.sub(r"^\[constraining_layer\][^\n]*\n", lambda m: m.group(0) + "max_strain = 1e-3\n", THESIS_TEXT,
+                  count=1, flags=re.M)
+    assert "max_strain = 1e-3" in text
+    path = tmp_path / "limited.toml"
+    path.write_text(text)
+    code, out, err = call(capsys, "design", path, "--robust-g2", "50", "--json", "--quiet")
+    d = json.loads(out)
+    assert code == 3 and d["success"] is False and "actuator limit" in d["failure"]
+    problem = load_problem(path)
+    K = np.array(list(d["gains"].values()))
+    strains = []
+    for f in (0.5, 1.0, 1.5):
+        pl = design_plant(problem.replace(**{"core.shear_modulus": problem.core.shear_modulus * f}), DesignSettings())
+        k = K @ pl.C_y
+        x = np.linalg.solve(1j * pl.omega_d * np.eye(pl.n) - pl.A + np.outer(pl.b_u, k), pl.b_d)
+        strains.append(abs(k @ x))
+    assert max(strains) > 1e-3 and d["strain_amplitude"] == pytest.approx(max(strains), rel=1e-9)
+    # the nominal design imposes the limit and is a result
+    code, out, _ = call(capsys, "design", path, "--json", "--quiet")
+    assert code == 0 and json.loads(out)["strain_amplitude"] <= 1e-3 * (1 + 1e-6)

@@ -511,6 +511,12 @@ class DesignReport:
         elif h is not None and not h.confirmed:
             return (f"the H-infinity norm is not confirmed: the bounded-real lemma's bound {_num(h.gamma)} m and the"
                     f" dense sweep's peak {_num(h.sweep)} m differ by {_num(h.relative_gap, '.1e')} (confirmed: <= 1e-6)")
+        limit = self.plant.strain_limit if self.plant is not None else None
+        if self.robust is not None and limit is not None and not s.strain_amplitude <= limit * (1 + 1e-6):
+            # the robust NLP minimises the worst h2 without the strain constraint the nominal NLP carries
+            return (f"the robust design's strain amplitude {_num(s.strain_amplitude, '.4g')} (the largest over the set)"
+                    f" exceeds the actuator limit {limit:.4g}: robust designs do not impose it yet; remove the limit"
+                    " to see the unconstrained robust gain, or design the nominal plant (--no-robust) within it")
         if self.errors:
             stage, message = next(iter(self.errors.items()))
             return f"{stage} could not be computed ({message})"
