@@ -30,7 +30,7 @@ FRACTION = 0.1
 REFUSE_FACTOR = 2.0
 
 __all__ = ["FRACTION", "REFUSE_FACTOR", "DeflectionCheck", "check_release", "deflection_check", "deflection_limit",
-           "total_thickness"]
+           "linear_theory_lines", "total_thickness"]
 
 
 def total_thickness(problem: Problem) -> float:
@@ -108,3 +108,12 @@ def check_release(problem: Problem, deflection: float, option: str) -> None:
         raise ValueError(f"{option}: {abs(deflection):g} m is beyond small-deflection linear theory on this beam:"
                          f" at most {REFUSE_FACTOR * limit:.4g} m, {REFUSE_FACTOR:g} times its limit of {rule}"
                          " (there the linear answer is already about 4 % off)")
+
+
+def linear_theory_lines(checks, indent: str = "  ") -> list[str]:
+    """A report's lines for its checks: every one beyond linear theory, else the first (within) and
+    how many others hold too."""
+    beyond = [c for c in checks if not c.holds]
+    if beyond or not checks:
+        return [f"{indent}{c.text()}" for c in beyond]
+    return [f"{indent}{checks[0].text()}" + (f" (and the other {len(checks) - 1})" if len(checks) > 1 else "")]

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ..analysis.validity import linear_theory_lines
 from ..problem.schema import Problem, ProblemError
 from .certificate import Certificate, certify
 
@@ -746,8 +747,7 @@ class MimoReport:
             limit = row["limit"]
             tail = "no limit given" if limit is None else (f"limit {limit:.4g}" + (" EXCEEDED" if row["amplitude"] > limit else ""))
             lines.append(f"  {row['input']}: strain amplitude {row['amplitude']:.4g} at the design load ({tail})")
-        beyond = [c for c in self.linear_theory if not c.holds]
-        lines += [f"  {c.text()}" for c in beyond or self.linear_theory[:1]]
+        lines += linear_theory_lines(self.linear_theory)
         return "\n".join(lines)
 
 

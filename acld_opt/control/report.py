@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..analysis.validity import deflection_check, linear_theory_lines
 from ..problem.schema import Problem
 from .baselines import lqg_baseline, lqr_baseline
 from .certificate import Certificate, certify
@@ -726,9 +727,7 @@ class DesignReport:
                          + ("" if h.confirmed else "  NOT CONFIRMED to 1e-6"))
         for name, v in self.comparison.items():
             lines.append(f"  compared: {name}: {_num(v)} {unit}")
-        beyond = [c for c in self.linear_theory if not c.holds]
-        for c in beyond or self.linear_theory[:1]:  # every response beyond it, else the first (within)
-            lines.append(f"  {c.text()}" + ("" if beyond else f" (and the other {len(self.linear_theory) - 1})"))
+        lines += linear_theory_lines(self.linear_theory)
         for path in self.plots:
             lines.append(f"  wrote {path}")
         return "\n".join(lines)
@@ -958,6 +957,12 @@ def impulse_response(A: np.ndarray, b: np.ndarray, c: np.ndarray, t: np.ndarray)
     return z
 
 
+def impulse_times(first_frequency: float, decay_rate: float) -> np.ndarray:
+    """The response plot's impulse-response grid [s]: 10 closed-loop time constants, at most 200 periods
+    of mode 1 (``first_frequency`` [rad/s]; a failed design may barely decay), 2000 points."""
+    return np.linspace(0, min(10 / max(decay_rate, 1e-9), 400 * np.pi / first_frequency), 2000)
+
+
 def linear_theory_checks(problem: Problem, A_cl: np.ndarray, A_open: np.ndarray, b_d: np.ndarray, c_z: np.ndarray, *,
                          signal: str, omega: float, first_frequency: float, decay_rate: float, load: str) -> tuple:  # fmt: skip
     """The deflections a design report shows for its load, each beside small-deflection linear theory
@@ -965,15 +970,12 @@ def linear_theory_checks(problem: Problem, A_cl: np.ndarray, A_open: np.ndarray,
     at the excitation frequency ``omega`` [rad/s], and the peaks of the impulse responses (open and
     closed loop) of the response plot. ``A_cl`` may be a compensator's augmented loop (the plant's
     states first); ``load`` names the load's amplitude with its units."""
-    from ..analysis.validity import deflection_check
-
     n, m = A_cl.shape[0], A_open.shape[0]
     b, c = np.r_[b_d, np.zeros(n - m)], np.r_[c_z, np.zeros(n - m)]
     steady = abs(c @ np.linalg.solve(1j * omega * np.eye(n) - A_cl, b))
     # the first three periods of mode 1 finely (where the peak is), then the plot's horizon
     fine = np.linspace(0, 6 * np.pi / first_frequency, 1201)
-    coarse = np.linspace(0, min(10 / max(decay_rate, 1e-9), 400 * np.pi / first_frequency), 2000)
-    peak = {name: max(np.abs(impulse_response(A, bb, cc, t)).max() for t in (fine, coarse))
+    peak = {name: max(np.abs(impulse_response(A, bb, cc, t)).max() for t in (fine, impulse_times(first_frequency, decay_rate)))
             for name, A, bb, cc in (("closed", A_cl, b, c), ("open", A_open, b_d, c_z))}  # fmt: skip
     return (deflection_check(problem, steady, f"closed-loop |{signal}| under the design load ({load} at {omega:g} rad/s)"),
             deflection_check(problem, peak["closed"], f"closed-loop peak |{signal}| after the load impulse ({load} s)"),
@@ -1054,8 +1056,7 @@ def write_plots(plant: DesignPlant, sol: GainSolution, directory: str, title: st
     ax.set_xlabel("omega [rad/s]"), ax.set_ylabel(f"|{_w(plant)}| [m]"), ax.legend()
     keep(fig, ax)
     fig, ax = plt.subplots()
-    # 10 closed-loop time constants, at most 200 periods of mode 1 (a failed design may barely decay)
-    t = np.linspace(0, min(10 / max(sol.decay_rate, 1e-9), 400 * np.pi / plant.first_frequency), 2000)
+    t = impulse_times(plant.first_frequency, sol.decay_rate)
     for K, label in ((zero, "open loop"), (sol.K, "closed loop")):
         ax.plot(t, impulse_response(plant.closed_loop(K), plant.b_d, plant.c_z, t), label=label)
     ax.set_xlabel("t [s]"), ax.set_ylabel(f"{_w(plant)} after a load impulse [m]"), ax.legend()
